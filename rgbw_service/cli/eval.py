@@ -1,0 +1,63 @@
+"""``rgbw eval RECORDING --method NAME [--model MODEL] [--json]``: score a method."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from rgbw_service.evaluation.runner import evaluate
+from rgbw_service.methods import registry
+from rgbw_service.recording.reader import Recording
+from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
+
+
+def register(sub: Any) -> None:
+    methods = registry.available()
+    listing = "; ".join(f"{m.name}: {m.summary}" for m in methods.values()) or "none yet"
+    p: argparse.ArgumentParser = sub.add_parser(
+        "eval",
+        help="score a localization method on a recording",
+        description="Run a method on a recording and score it against truth.csv. "
+        f"Methods: {listing}",
+    )
+    p.add_argument("recording", type=Path, help="recording directory (rgbw.recording/1)")
+    p.add_argument("--method", required=True, help="method name (see above)")
+    p.add_argument("--model", type=Path, default=None, help="fitted radio model (rgbw calibrate)")
+    p.add_argument("--window-ms", type=int, default=DEFAULT_WINDOW_MS, help="RSS window, ms")
+    p.add_argument("--threshold", type=float, default=1.0, help="true-positive distance, m")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=run)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.3f}"
+    return str(v)
+
+
+def _json_safe(v: Any) -> Any:
+    """NaN (a score with nothing to count) becomes null: strict JSON has no NaN."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    return v
+
+
+def run(args: argparse.Namespace) -> int:
+    rec = Recording(args.recording)
+    loc = registry.build(args.method, rec.site, args.model)
+    res = evaluate(rec, loc, method=args.method, window_ms=args.window_ms, threshold=args.threshold)
+    out = res.as_dict()
+    if args.json:
+        print(json.dumps(_json_safe(out)))
+    else:
+        for k, v in out.items():
+            if isinstance(v, dict):
+                print(f"{k}: " + ", ".join(f"{kk}={_fmt(vv)}" for kk, vv in v.items()))
+            else:
+                print(f"{k}: {_fmt(v)}")
+    return 0

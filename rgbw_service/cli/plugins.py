@@ -1,0 +1,48 @@
+"""Registries of the ``rgbw experiment NAME`` and ``rgbw bench NAME`` sub-commands.
+
+A module listed in ``EXPERIMENT_MODULES`` / ``BENCH_MODULES`` calls :func:`experiment` /
+:func:`bench` at import time with a :class:`Entry`: its name, a one-line help, a function that
+adds its options to an ``argparse`` parser, and ``run(args) -> int``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+EXPERIMENT_MODULES: tuple[str, ...] = ()
+BENCH_MODULES: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+_EXPERIMENTS: dict[str, Entry] = {}
+_BENCHES: dict[str, Entry] = {}
+
+
+def experiment(entry: Entry) -> None:
+    _EXPERIMENTS[entry.name] = entry
+
+
+def bench(entry: Entry) -> None:
+    _BENCHES[entry.name] = entry
+
+
+def experiments() -> dict[str, Entry]:
+    for m in EXPERIMENT_MODULES:
+        importlib.import_module(m)
+    return dict(_EXPERIMENTS)
+
+
+def benches() -> dict[str, Entry]:
+    for m in BENCH_MODULES:
+        importlib.import_module(m)
+    return dict(_BENCHES)

@@ -1,0 +1,179 @@
+"""Reading recordings, format ``rgbw.recording/1`` (``docs/recording.md``).
+
+Readers stream: ``stream.msgpack`` is decoded record by record and ``truth.csv`` row by row,
+so a one-hour recording is never loaded whole. A malformed record raises
+:class:`RecordingError` with its index and the reason; nothing half-parsed is returned.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from itertools import groupby
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import numpy as np
+
+from rgbw_service.errors import PayloadError, RecordingError, SiteError
+from rgbw_service.recording.writer import SITE, STREAM, TRUTH, TRUTH_HEADER
+from rgbw_service.site.model import Site, load_site
+from rgbw_service.wire import codec, keys
+from rgbw_service.wire.codec import Message
+
+_CHUNK = 1 << 16
+
+
+@dataclass(frozen=True)
+class TruthRow:
+    t: int
+    person: int
+    x: float
+    y: float
+    device: str | None
+
+
+@dataclass(frozen=True)
+class TruthFrame:
+    """Everyone in view at one frame time: ``xy`` of shape (n, 2), ``person`` and ``device``."""
+
+    t: int
+    person: np.ndarray
+    xy: np.ndarray
+    device: tuple[str | None, ...]
+
+    def people_xy(self) -> np.ndarray:
+        """One position per person, shape (n_people, 2): a person listed once per device they
+        carry counts once."""
+        if len(self.person) == 0:
+            return np.zeros((0, 2))
+        _, first = np.unique(self.person, return_index=True)
+        return self.xy[np.sort(first)]
+
+
+class Recording:
+    """An ``rgbw.recording/1`` directory opened for reading."""
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+        if not self.directory.is_dir():
+            raise RecordingError(f"{self.directory}: not a directory (expected a recording)")
+        stream = self.directory / STREAM
+        if not stream.is_file():
+            raise RecordingError(f"{self.directory}: {STREAM} is missing")
+        try:
+            self.site: Site = load_site(self.directory / SITE)
+        except SiteError as exc:
+            raise RecordingError(f"{self.directory}: {exc}") from None
+
+    @property
+    def has_truth(self) -> bool:
+        return (self.directory / TRUTH).is_file()
+
+    # -- stream ---------------------------------------------------------------------------------
+    def iter_raw(self) -> Iterator[tuple[int, str, dict[str, Any]]]:
+        """Yield ``(index, key, payload map)`` for every record, checking only the envelope."""
+        path = self.directory / STREAM
+        last_t: int | None = None
+        with open(path, "rb") as f:
+            unpacker = msgpack.Unpacker(f, raw=False, strict_map_key=False, read_size=_CHUNK)
+            index = -1
+            while True:
+                index += 1
+                try:
+                    rec = unpacker.unpack()
+                except msgpack.OutOfData:
+                    if unpacker.tell() != path.stat().st_size:
+                        raise RecordingError(
+                            f"{path}: record {index}: truncated (the file ends inside a record)"
+                        ) from None
+                    return
+                except (ValueError, msgpack.FormatError, msgpack.StackError) as exc:
+                    raise RecordingError(f"{path}: record {index}: not msgpack ({exc})") from None
+                if not isinstance(rec, list | tuple) or len(rec) != 2:
+                    raise RecordingError(
+                        f"{path}: record {index}: expected an array [key, payload], got "
+                        f"{type(rec).__name__}"
+                        + (f" of length {len(rec)}" if isinstance(rec, list | tuple) else "")
+                    )
+                key, payload = rec
+                if not isinstance(key, str):
+                    raise RecordingError(f"{path}: record {index}: key: expected a string")
+                if not isinstance(payload, dict):
+                    raise RecordingError(f"{path}: record {index}: payload: expected a map")
+                t = payload.get("t")
+                if isinstance(t, int) and not isinstance(t, bool):
+                    if last_t is not None and t < last_t:
+                        raise RecordingError(
+                            f"{path}: record {index}: t={t} is before the previous record's "
+                            f"t={last_t} (records must be in non-decreasing capture time)"
+                        )
+                    last_t = t
+                yield index, key, payload
+
+    def messages(self) -> Iterator[tuple[int, str, Message]]:
+        """Yield ``(index, key, decoded message)``; a malformed record raises RecordingError."""
+        site = self.site.site
+        for index, key, payload in self.iter_raw():
+            try:
+                parsed = keys.parse_input(key)
+                if parsed.site != site:
+                    raise PayloadError(
+                        f"key: site {parsed.site!r} is not this recording's {site!r}"
+                    )
+                msg = codec.decode(parsed.kind, payload)
+                if isinstance(msg, codec.FgFrame) and msg.camera != parsed.name:
+                    raise PayloadError(f"camera: {msg.camera!r} does not match the key {key!r}")
+                if isinstance(msg, codec.RssSample) and msg.device != parsed.name:
+                    raise PayloadError(f"device: {msg.device!r} does not match the key {key!r}")
+            except PayloadError as exc:
+                raise RecordingError(f"{self.directory / STREAM}: record {index}: {exc}") from None
+            yield index, key, msg
+
+    # -- truth ----------------------------------------------------------------------------------
+    def truth_rows(self) -> Iterator[TruthRow]:
+        """Yield the rows of ``truth.csv``; a malformed row raises RecordingError."""
+        path = self.directory / TRUTH
+        if not path.is_file():
+            raise RecordingError(f"{self.directory}: {TRUTH} is missing (no ground truth)")
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header is None or tuple(h.strip() for h in header) != TRUTH_HEADER:
+                raise RecordingError(
+                    f"{path}: header: expected {','.join(TRUTH_HEADER)}, got "
+                    f"{','.join(header) if header else 'nothing'}"
+                )
+            last_t: int | None = None
+            for line, row in enumerate(reader, start=2):
+                if len(row) != 5:
+                    raise RecordingError(f"{path}: line {line}: expected 5 fields, got {len(row)}")
+                try:
+                    t, person = int(row[0]), int(row[1])
+                    x, y = float(row[2]), float(row[3])
+                except ValueError as exc:
+                    raise RecordingError(f"{path}: line {line}: {exc}") from None
+                if not (math.isfinite(x) and math.isfinite(y)):
+                    raise RecordingError(f"{path}: line {line}: x, y must be finite")
+                if last_t is not None and t < last_t:
+                    raise RecordingError(f"{path}: line {line}: t={t} before t={last_t}")
+                last_t = t
+                yield TruthRow(t, person, x, y, row[4].strip() or None)
+
+    def truth_frames(self) -> Iterator[TruthFrame]:
+        """Yield the truth grouped by frame time, in time order."""
+        for t, group in groupby(self.truth_rows(), key=lambda r: r.t):
+            rows = list(group)
+            yield TruthFrame(
+                t=t,
+                person=np.array([r.person for r in rows], dtype=np.int64),
+                xy=np.array([[r.x, r.y] for r in rows], dtype=float).reshape(-1, 2),
+                device=tuple(r.device for r in rows),
+            )
+
+
+def open_recording(directory: str | Path) -> Recording:
+    return Recording(directory)

@@ -1,0 +1,228 @@
+"""The site model, schema ``rgbw.site/1`` (documented in ``docs/site.md``).
+
+A site is the ground area people are located on, the person model of the dictionary, the
+cameras (each a 3×4 projection matrix at the resolution of its published mask) and the
+antennas (position and the nominal path-loss parameters of Eq. 2). All lengths are metres,
+RSS values dBm, the world frame has x, y on the ground and z up.
+
+Everything is validated at load time: unknown fields, wrong types and impossible values are
+rejected with the field's path and the reason (:class:`rgbw_service.errors.SiteError`).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from rgbw_service.errors import SiteError, format_validation_error
+
+SCHEMA = "rgbw.site/1"
+
+# A chunk of a Zenoh key expression: no '/', no wildcards or reserved characters, not empty,
+# and not starting with '@' (which '**' does not match).
+_CHUNK = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.:\-]*$")
+
+
+def _key_chunk(value: str) -> str:
+    if not _CHUNK.match(value):
+        raise ValueError(
+            "must be a non-empty key-expression chunk of letters, digits and '_.:-' "
+            f"(not starting with '.', ':' or '-'), got {value!r}"
+        )
+    return value
+
+
+KeyChunk = Annotated[str, AfterValidator(_key_chunk)]
+"""An identifier that is used as one chunk of a Zenoh key expression."""
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Ground(_Frozen):
+    """The rectangular ground area and its discretisation into grid cells of side ``step``."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    step: float = Field(gt=0.0, le=5.0, description="grid cell side, metres")
+
+    @model_validator(mode="after")
+    def _check_extent(self) -> Ground:
+        for lo, hi, axis in ((self.x_min, self.x_max, "x"), (self.y_min, self.y_max, "y")):
+            if not hi > lo:
+                raise ValueError(f"{axis}_max ({hi}) must be greater than {axis}_min ({lo})")
+            cells = (hi - lo) / self.step
+            if abs(cells - round(cells)) > 1e-6 * max(1.0, cells):
+                raise ValueError(
+                    f"the {axis} extent {hi - lo:g} m is not a whole number of steps of "
+                    f"{self.step:g} m"
+                )
+        if self.nx * self.ny > 4_000_000:
+            raise ValueError(f"the grid has {self.nx * self.ny} points; at most 4000000")
+        return self
+
+    @property
+    def nx(self) -> int:
+        """Number of grid columns (along x)."""
+        return round((self.x_max - self.x_min) / self.step)
+
+    @property
+    def ny(self) -> int:
+        """Number of grid rows (along y)."""
+        return round((self.y_max - self.y_min) / self.step)
+
+
+class Person(_Frozen):
+    """The person model of the dictionary (§4.2): a standing box of this height and width."""
+
+    height: float = Field(gt=0.5, le=2.5, description="metres")
+    width: float = Field(gt=0.1, le=1.5, description="metres")
+
+
+class Camera(_Frozen):
+    """A camera, described at the resolution of the foreground mask it publishes."""
+
+    id: KeyChunk
+    width: int = Field(gt=0, le=4096, description="mask width, pixels")
+    height: int = Field(gt=0, le=4096, description="mask height, pixels")
+    P: tuple[
+        tuple[float, float, float, float],
+        tuple[float, float, float, float],
+        tuple[float, float, float, float],
+    ] = Field(description="3×4 projection matrix, world (x, y, z, 1) to pixel (u, v, 1)")
+
+    @field_validator("P")
+    @classmethod
+    def _check_rank(
+        cls, P: tuple[tuple[float, ...], ...]
+    ) -> tuple[tuple[float, float, float, float], ...]:
+        M = np.asarray(P, dtype=float)
+        if np.linalg.matrix_rank(M[:, :3], tol=1e-9 * max(1.0, float(np.abs(M).max()))) < 3:
+            raise ValueError("the left 3×3 block of P must have rank 3 (a real camera)")
+        return P  # type: ignore[return-value]
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """``P`` as an ndarray of shape (3, 4)."""
+        return np.asarray(self.P, dtype=float)
+
+
+class Antenna(_Frozen):
+    """An antenna (a beacon or a gateway radio) and its nominal path-loss law (Eq. 2)."""
+
+    id: KeyChunk
+    x: float
+    y: float
+    z: float = Field(ge=0.0, le=50.0, description="height above the ground, metres")
+    rss0: float = Field(ge=-120.0, le=0.0, description="RSS at r0 = 1 m, dBm")
+    beta: float = Field(gt=1.0, le=6.0, description="path-loss exponent")
+
+
+class Site(_Frozen):
+    """A whole site file, schema ``rgbw.site/1``."""
+
+    schema_: Literal["rgbw.site/1"] = Field(alias="schema")
+    site: KeyChunk
+    ground: Ground
+    person: Person
+    cameras: tuple[Camera, ...] = Field(min_length=1)
+    antennas: tuple[Antenna, ...] = Field(default=())
+
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True
+    )
+
+    @model_validator(mode="after")
+    def _unique_ids(self) -> Site:
+        for kind, ids in (
+            ("cameras", [c.id for c in self.cameras]),
+            ("antennas", [a.id for a in self.antennas]),
+        ):
+            seen: set[str] = set()
+            for i in ids:
+                if i in seen:
+                    raise ValueError(f"{kind}: the id {i!r} is listed twice")
+                seen.add(i)
+        return self
+
+    # -- convenience -------------------------------------------------------------------------
+    def camera(self, camera_id: str | None = None) -> Camera:
+        """The camera with this id (the first one when ``camera_id`` is None)."""
+        if camera_id is None:
+            return self.cameras[0]
+        for cam in self.cameras:
+            if cam.id == camera_id:
+                return cam
+        known = ", ".join(c.id for c in self.cameras)
+        raise SiteError(f"site {self.site!r} has no camera {camera_id!r} (known: {known})")
+
+    @property
+    def antenna_ids(self) -> tuple[str, ...]:
+        return tuple(a.id for a in self.antennas)
+
+    @property
+    def antenna_xy(self) -> np.ndarray:
+        """Antenna ground positions, ndarray of shape (n_antennas, 2)."""
+        return np.array([[a.x, a.y] for a in self.antennas], dtype=float).reshape(-1, 2)
+
+    def to_json(self) -> str:
+        """The canonical JSON text of this site (stable key order, ends with a newline)."""
+        data = self.model_dump(mode="json", by_alias=True)
+        return json.dumps(data, indent=2) + "\n"
+
+    def fingerprint(self) -> str:
+        """A short stable digest of the geometry, used to tie fitted models to a site."""
+        import hashlib
+
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+
+def parse_site(data: Any, *, source: str = "site") -> Site:
+    """Validate a decoded JSON object as a :class:`Site`.
+
+    Raises
+    ------
+    SiteError
+        naming every offending field by its path, e.g. ``antennas.0.beta``, with the reason.
+    """
+    if isinstance(data, dict) and data.get("schema") not in (None, SCHEMA):
+        raise SiteError(
+            f"{source}: schema: expected {SCHEMA!r}, got {data.get('schema')!r} "
+            "(this version of rgbw reads rgbw.site/1 only)"
+        )
+    try:
+        return Site.model_validate(data)
+    except ValidationError as exc:
+        raise SiteError(format_validation_error(exc, source=source)) from None
+
+
+def load_site(path: str | Path) -> Site:
+    """Read and validate a site file (or a recording directory holding ``site.json``)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "site.json"
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SiteError(f"{p}: cannot read the site file: {exc.strerror}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SiteError(f"{p}: not valid JSON: {exc.msg} at line {exc.lineno}") from None
+    return parse_site(data, source=str(p))

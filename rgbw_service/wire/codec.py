@@ -1,0 +1,212 @@
+"""The one module that owns rgbw's wire payloads (msgpack maps; ``docs/recording.md``).
+
+- ``rgbw/<site>/cam/<camera>/fg`` → ``{"t", "camera", "width", "height", "mask"}``, the mask
+  being ``numpy.packbits`` of the row-major boolean mask, big bit order.
+- ``rgbw/<site>/rss/<device>`` → ``{"t", "device", "rss": {antenna: dBm}}``.
+
+Decoders check the layout and raise :class:`PayloadError` naming the field; readers ignore map
+fields they do not know (payloads may grow new fields; a change of meaning gets a new key).
+Range checks of RSS values (NaN, outside [−120, 0] dBm, unknown antennas) are not layout
+errors: see :func:`split_rss_values`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import msgpack
+import numpy as np
+
+from rgbw_service.errors import PayloadError
+from rgbw_service.wire.keys import check_chunk
+
+RSS_MIN_DBM = -120.0
+RSS_MAX_DBM = 0.0
+
+
+@dataclass(frozen=True)
+class FgFrame:
+    """A foreground mask. ``mask`` is a bool ndarray of shape (height, width)."""
+
+    t: int
+    camera: str
+    mask: np.ndarray
+
+    @property
+    def width(self) -> int:
+        return int(self.mask.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.mask.shape[0])
+
+
+@dataclass(frozen=True)
+class RssSample:
+    """One ``<RSS, device>`` sample: the RSS (dBm) of every antenna that heard it at ``t``."""
+
+    t: int
+    device: str
+    rss: Mapping[str, float]
+
+
+Message = FgFrame | RssSample
+
+
+# -- encoding ---------------------------------------------------------------------------------
+def fg_payload(frame: FgFrame) -> dict[str, Any]:
+    """The msgpack map of a foreground frame."""
+    m = np.asarray(frame.mask, dtype=bool)
+    if m.ndim != 2:
+        raise PayloadError(f"mask: expected a 2-D boolean array, got shape {m.shape}")
+    return {
+        "t": int(frame.t),
+        "camera": frame.camera,
+        "width": int(m.shape[1]),
+        "height": int(m.shape[0]),
+        "mask": np.packbits(m.ravel(), bitorder="big").tobytes(),
+    }
+
+
+def rss_payload(sample: RssSample) -> dict[str, Any]:
+    """The msgpack map of an RSS sample."""
+    return {
+        "t": int(sample.t),
+        "device": sample.device,
+        "rss": {str(k): float(v) for k, v in sample.rss.items()},
+    }
+
+
+def payload_of(msg: Message) -> dict[str, Any]:
+    return fg_payload(msg) if isinstance(msg, FgFrame) else rss_payload(msg)
+
+
+def pack(payload: Mapping[str, Any]) -> bytes:
+    """msgpack bytes of a payload map (bin type for bytes, float64 for floats)."""
+    out: bytes = msgpack.packb(payload, use_bin_type=True)
+    return out
+
+
+def encode(msg: Message) -> bytes:
+    """Wire bytes of a message."""
+    return pack(payload_of(msg))
+
+
+# -- decoding ---------------------------------------------------------------------------------
+def unpack(data: bytes) -> Any:
+    """Decode msgpack bytes, raising PayloadError for anything that is not one msgpack object."""
+    try:
+        return msgpack.unpackb(data, raw=False, strict_map_key=False)
+    except (ValueError, msgpack.ExtraData, msgpack.FormatError, msgpack.StackError) as exc:
+        raise PayloadError(f"payload: not a msgpack object ({exc})") from None
+
+
+def _int_field(p: Mapping[str, Any], name: str, *, lo: int = 0) -> int:
+    if name not in p:
+        raise PayloadError(f"{name}: field required")
+    v = p[name]
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise PayloadError(f"{name}: expected an integer, got {type(v).__name__} {v!r}")
+    if v < lo:
+        raise PayloadError(f"{name}: expected an integer ≥ {lo}, got {v}")
+    return v
+
+
+def _str_field(p: Mapping[str, Any], name: str) -> str:
+    if name not in p:
+        raise PayloadError(f"{name}: field required")
+    return check_chunk(p[name], name)
+
+
+def _as_map(payload: Any) -> Mapping[str, Any]:
+    if isinstance(payload, bytes | bytearray | memoryview):
+        payload = unpack(bytes(payload))
+    if not isinstance(payload, Mapping):
+        raise PayloadError(f"payload: expected a msgpack map, got {type(payload).__name__}")
+    return payload
+
+
+def decode_fg(payload: Any) -> FgFrame:
+    """Decode a foreground payload (bytes or an already-unpacked map)."""
+    p = _as_map(payload)
+    t = _int_field(p, "t")
+    camera = _str_field(p, "camera")
+    width = _int_field(p, "width", lo=1)
+    height = _int_field(p, "height", lo=1)
+    if width > 8192 or height > 8192:
+        raise PayloadError(f"width, height: at most 8192 pixels each, got {width}×{height}")
+    if "mask" not in p:
+        raise PayloadError("mask: field required")
+    raw = p["mask"]
+    if not isinstance(raw, bytes | bytearray):
+        raise PayloadError(f"mask: expected bin (packed bits), got {type(raw).__name__}")
+    need = (width * height + 7) // 8
+    if len(raw) != need:
+        raise PayloadError(
+            f"mask: expected {need} bytes for a {width}×{height} mask, got {len(raw)}"
+        )
+    bits = np.unpackbits(np.frombuffer(raw, dtype=np.uint8), count=width * height, bitorder="big")
+    return FgFrame(t=t, camera=camera, mask=bits.reshape(height, width).astype(bool))
+
+
+def decode_rss(payload: Any) -> RssSample:
+    """Decode an RSS payload (bytes or an already-unpacked map).
+
+    Values must be numbers; whether they are plausible is :func:`split_rss_values`' business.
+    """
+    p = _as_map(payload)
+    t = _int_field(p, "t")
+    device = _str_field(p, "device")
+    if "rss" not in p:
+        raise PayloadError("rss: field required")
+    r = p["rss"]
+    if not isinstance(r, Mapping):
+        raise PayloadError(f"rss: expected a map of antenna id to dBm, got {type(r).__name__}")
+    if not r:
+        raise PayloadError("rss: expected at least one antenna, got an empty map")
+    out: dict[str, float] = {}
+    for k, v in r.items():
+        if not isinstance(k, str):
+            raise PayloadError(f"rss: antenna ids must be strings, got {k!r}")
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise PayloadError(f"rss.{k}: expected a number (dBm), got {type(v).__name__}")
+        out[k] = float(v)
+    return RssSample(t=t, device=device, rss=out)
+
+
+def decode(kind: str, payload: Any) -> Message:
+    """Decode by kind, ``"fg"`` or ``"rss"`` (see :func:`rgbw_service.wire.keys.parse_input`)."""
+    if kind == "fg":
+        return decode_fg(payload)
+    if kind == "rss":
+        return decode_rss(payload)
+    raise PayloadError(f"kind: expected 'fg' or 'rss', got {kind!r}")
+
+
+def split_rss_values(
+    sample: RssSample, antennas: Iterable[str] | None = None
+) -> tuple[RssSample | None, list[tuple[str, str]]]:
+    """Keep the plausible readings of a sample and give a reason for each one left out.
+
+    A reading is left out when its value is NaN or infinite, outside [−120, 0] dBm, or its
+    antenna is not in ``antennas`` (when given). Returns the cleaned sample (None when nothing
+    is left) and a list of ``(antenna, reason)``.
+    """
+    known = None if antennas is None else set(antennas)
+    keep: dict[str, float] = {}
+    bad: list[tuple[str, str]] = []
+    for a, v in sample.rss.items():
+        if known is not None and a not in known:
+            bad.append((a, "unknown antenna"))
+        elif not math.isfinite(v):
+            bad.append((a, f"RSS is {v}, not a finite number"))
+        elif not RSS_MIN_DBM <= v <= RSS_MAX_DBM:
+            bad.append((a, f"RSS {v:g} dBm outside [{RSS_MIN_DBM:g}, {RSS_MAX_DBM:g}]"))
+        else:
+            keep[a] = v
+    if not keep:
+        return None, bad
+    return RssSample(t=sample.t, device=sample.device, rss=keep), bad

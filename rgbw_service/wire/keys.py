@@ -1,0 +1,100 @@
+"""The one module that owns rgbw's Zenoh key expressions (``docs/protocol.md``).
+
+Inputs:  ``rgbw/<site>/cam/<camera>/fg`` and ``rgbw/<site>/rss/<device>``.
+Outputs: ``rgbw/<site>/occupancy``, ``rgbw/<site>/identity/<device>``, the queryables under
+``rgbw/<site>/state/…`` and ``rgbw/<site>/status/<role>/<id>``, and the liveliness tokens
+``rgbw/<site>/alive/<role>/<id>``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from rgbw_service.errors import PayloadError
+
+ROOT = "rgbw"
+_CHUNK = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.:\-]*$")
+
+
+def check_chunk(value: str, what: str) -> str:
+    """Return ``value`` if it can be one chunk of a key expression, else raise PayloadError."""
+    if not isinstance(value, str) or not _CHUNK.match(value):
+        raise PayloadError(
+            f"{what}: expected a key-expression chunk of letters, digits and '_.:-' "
+            f"(no '/', '*', '?', '#', '$', not starting with '.', ':', '-' or '@'), got {value!r}"
+        )
+    return value
+
+
+def _site(site: str) -> str:
+    return f"{ROOT}/{check_chunk(site, 'site')}"
+
+
+def fg(site: str, camera: str) -> str:
+    """Foreground masks of one camera."""
+    return f"{_site(site)}/cam/{check_chunk(camera, 'camera')}/fg"
+
+
+def rss(site: str, device: str) -> str:
+    """RSS samples of one device."""
+    return f"{_site(site)}/rss/{check_chunk(device, 'device')}"
+
+
+def fg_all(site: str) -> str:
+    return f"{_site(site)}/cam/*/fg"
+
+
+def rss_all(site: str) -> str:
+    return f"{_site(site)}/rss/*"
+
+
+def inputs_all(site: str) -> tuple[str, str]:
+    """Key expressions that match every input of a site."""
+    return fg_all(site), rss_all(site)
+
+
+def occupancy(site: str) -> str:
+    return f"{_site(site)}/occupancy"
+
+
+def identity(site: str, device: str) -> str:
+    return f"{_site(site)}/identity/{check_chunk(device, 'device')}"
+
+
+def state_occupancy(site: str) -> str:
+    return f"{_site(site)}/state/occupancy"
+
+
+def state_identity(site: str, device: str = "*") -> str:
+    dev = device if device == "*" else check_chunk(device, "device")
+    return f"{_site(site)}/state/identity/{dev}"
+
+
+def status(site: str, role: str, ident: str) -> str:
+    return f"{_site(site)}/status/{check_chunk(role, 'role')}/{check_chunk(ident, 'id')}"
+
+
+def alive(site: str, role: str, ident: str) -> str:
+    return f"{_site(site)}/alive/{check_chunk(role, 'role')}/{check_chunk(ident, 'id')}"
+
+
+@dataclass(frozen=True)
+class ParsedKey:
+    """An input key split into its parts: ``kind`` is ``"fg"`` or ``"rss"``."""
+
+    kind: str
+    site: str
+    name: str  # the camera id for "fg", the device id for "rss"
+
+
+def parse_input(key: str) -> ParsedKey:
+    """Split an input key expression; raise PayloadError for anything else."""
+    parts = str(key).split("/")
+    if len(parts) == 5 and parts[0] == ROOT and parts[2] == "cam" and parts[4] == "fg":
+        return ParsedKey("fg", check_chunk(parts[1], "site"), check_chunk(parts[3], "camera"))
+    if len(parts) == 4 and parts[0] == ROOT and parts[2] == "rss":
+        return ParsedKey("rss", check_chunk(parts[1], "site"), check_chunk(parts[3], "device"))
+    raise PayloadError(
+        f"key: expected rgbw/<site>/cam/<camera>/fg or rgbw/<site>/rss/<device>, got {key!r}"
+    )
