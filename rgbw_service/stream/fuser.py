@@ -1,0 +1,170 @@
+"""Live frame synchronisation: the offline bundling of :mod:`.frames` plus a bounded wait.
+
+Messages arrive over the network out of order and late. The fuser holds each foreground frame
+for ``wait_ms`` of arrival time so that RSS samples of its window ``(t − window_ms, t]`` that
+are still in flight can join it, then releases it. Nothing is dropped silently; every message
+that is not used as it should be is counted by reason:
+
+- ``duplicate_rss`` / ``duplicate_frames``: the same (device, t) or (camera, t) seen again;
+  dropped.
+- ``late_rss``: a sample that would have belonged to the window of a frame already released;
+  it is kept for the frames still to come, and counted.
+- ``late_frames``: a frame older than one already released (the worker is always given the
+  newest frames); dropped.
+- ``expired_rss``: a sample too old for any frame still to come (older than the newest
+  released frame's window); dropped.
+
+The fuser is pure: no threads, no clock of its own (arrival times are passed in), so it is
+tested deterministically and shared by the live service and replay tests.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import Counter, OrderedDict
+from dataclasses import dataclass
+
+from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
+from rgbw_service.wire.codec import FgFrame, Message, RssSample
+
+DEFAULT_WAIT_MS = 150
+_DEDUP_MEMORY = 50_000
+
+
+@dataclass
+class _Held:
+    frame: FgFrame
+    release_at: int
+
+
+class Fuser:
+    """Align frames with the RSS samples of their window, waiting at most ``wait_ms``.
+
+    Parameters
+    ----------
+    window_ms : length of the RSS window before each frame, ms
+    wait_ms : how long (arrival time) a frame waits for late samples, ms (≥ 0)
+    camera : only frames of this camera are bundled (None: all cameras, each on its own)
+    """
+
+    def __init__(
+        self,
+        *,
+        window_ms: int = DEFAULT_WINDOW_MS,
+        wait_ms: int = DEFAULT_WAIT_MS,
+        camera: str | None = None,
+    ) -> None:
+        if window_ms <= 0:
+            raise ValueError(f"window_ms: expected a positive number of ms, got {window_ms}")
+        if wait_ms < 0:
+            raise ValueError(f"wait_ms: expected 0 or more ms, got {wait_ms}")
+        self.window_ms = window_ms
+        self.wait_ms = wait_ms
+        self.camera = camera
+        self.counters: Counter[str] = Counter()
+        self._rss: list[tuple[int, int, RssSample]] = []  # sorted by (t, arrival seq)
+        self._seq = 0
+        self._held: list[_Held] = []  # sorted by frame t
+        self._released_t: dict[str, int] = {}  # camera → t of the newest released frame
+        self._seen: OrderedDict[tuple[str, str, int], None] = OrderedDict()
+
+    # -- input ----------------------------------------------------------------------------------
+    def _duplicate(self, kind: str, name: str, t: int) -> bool:
+        key = (kind, name, t)
+        if key in self._seen:
+            return True
+        self._seen[key] = None
+        if len(self._seen) > _DEDUP_MEMORY:
+            self._seen.popitem(last=False)
+        return False
+
+    def push(self, msg: Message, arrival_ms: int) -> list[FrameBundle]:
+        """Add a message that arrived at ``arrival_ms``; return the frames now ready."""
+        if isinstance(msg, RssSample):
+            self._push_rss(msg)
+        elif self.camera is None or msg.camera == self.camera:
+            self._push_frame(msg, arrival_ms)
+        else:
+            self.counters["other_camera_frames"] += 1
+        return self.poll(arrival_ms)
+
+    def _push_rss(self, s: RssSample) -> None:
+        if self._duplicate("rss", s.device, s.t):
+            self.counters["duplicate_rss"] += 1
+            return
+        floor = self._floor()
+        if floor is not None and s.t <= floor:
+            self.counters["expired_rss"] += 1
+            return
+        if any(s.t <= t for t in self._released_t.values()):
+            # Frames after it were already released without it; later frames still get it.
+            self.counters["late_rss"] += 1
+        self.counters["rss"] += 1
+        self._seq += 1
+        bisect.insort(self._rss, (s.t, self._seq, s), key=lambda e: (e[0], e[1]))
+
+    def _push_frame(self, f: FgFrame, arrival_ms: int) -> None:
+        if self._duplicate("fg", f.camera, f.t):
+            self.counters["duplicate_frames"] += 1
+            return
+        last = self._released_t.get(f.camera)
+        if last is not None and f.t <= last:
+            self.counters["late_frames"] += 1
+            return
+        self.counters["frames"] += 1
+        bisect.insort(self._held, _Held(f, arrival_ms + self.wait_ms), key=lambda h: h.frame.t)
+
+    # -- output ---------------------------------------------------------------------------------
+    def poll(self, now_ms: int) -> list[FrameBundle]:
+        """Release the frames whose wait is over at ``now_ms`` (in capture-time order)."""
+        out: list[FrameBundle] = []
+        # A frame is released once its wait is over; frames before it (in capture time) go
+        # with it, so output stays in time order.
+        ready = [i for i, h in enumerate(self._held) if h.release_at <= now_ms]
+        if not ready:
+            return out
+        cut = ready[-1] + 1
+        for h in self._held[:cut]:
+            out.append(self._bundle(h.frame))
+        del self._held[:cut]
+        self._prune()
+        return out
+
+    def flush(self) -> list[FrameBundle]:
+        """Release every held frame (end of stream)."""
+        out = [self._bundle(h.frame) for h in self._held]
+        self._held.clear()
+        self._prune()
+        return out
+
+    def _bundle(self, f: FgFrame) -> FrameBundle:
+        self._released_t[f.camera] = max(f.t, self._released_t.get(f.camera, f.t))
+        lo = bisect.bisect_right(self._rss, f.t - self.window_ms, key=lambda e: e[0])
+        hi = bisect.bisect_right(self._rss, f.t, key=lambda e: e[0])
+        rss = tuple(e[2] for e in self._rss[lo:hi])
+        self.counters["released_frames"] += 1
+        return FrameBundle(t=f.t, camera=f.camera, mask=f.mask, rss=rss, window_ms=self.window_ms)
+
+    def _floor(self) -> int | None:
+        """Samples at or before this time can join no frame still to come (None: all can).
+
+        A frame still to come is either held (t ≥ the oldest held) or not yet arrived, and then
+        newer than its camera's last released frame (older ones are dropped as late).
+        """
+        candidates = [h.frame.t for h in self._held[:1]]
+        if self._released_t:
+            candidates.append(min(self._released_t.values()) + 1)
+        if not candidates:
+            return None
+        return min(candidates) - self.window_ms
+
+    def _prune(self) -> None:
+        """Forget samples no frame still to come can use."""
+        floor = self._floor()
+        if floor is not None:
+            del self._rss[: bisect.bisect_right(self._rss, floor, key=lambda e: e[0])]
+
+    @property
+    def pending(self) -> int:
+        """Frames held, waiting."""
+        return len(self._held)

@@ -1,0 +1,100 @@
+"""The live fuser: bounded wait, out-of-order and late samples, nothing dropped silently."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rgbw_service.stream import bundle_frames
+from rgbw_service.stream.fuser import Fuser
+from rgbw_service.wire import FgFrame, RssSample
+
+MASK = np.zeros((2, 2), dtype=bool)
+
+
+def _f(t: int, cam: str = "cam0") -> FgFrame:
+    return FgFrame(t=t, camera=cam, mask=MASK)
+
+
+def _s(t: int, dev: str = "d") -> RssSample:
+    return RssSample(t=t, device=dev, rss={"A1": -60.0})
+
+
+def test_frame_waits_for_samples_in_flight() -> None:
+    fu = Fuser(window_ms=1000, wait_ms=100)
+    assert fu.push(_f(1000), arrival_ms=1005) == []
+    assert fu.push(_s(950, "late-but-in-time"), arrival_ms=1050) == []
+    out = fu.poll(1105)
+    assert [b.t for b in out] == [1000]
+    assert out[0].devices == ("late-but-in-time",)
+    assert fu.counters["late_rss"] == 0
+
+
+def test_late_samples_are_counted_and_kept_for_later_frames() -> None:
+    fu = Fuser(window_ms=1000, wait_ms=0)
+    assert [b.t for b in fu.push(_f(1000), 1000)] == [1000]
+    fu.push(_s(990, "x"), 1200)
+    assert fu.counters["late_rss"] == 1
+    out = fu.push(_f(1066), 1300)
+    assert out[0].devices == ("x",)  # 990 is in (66, 1066]
+
+
+def test_duplicates_late_frames_and_expired_samples() -> None:
+    fu = Fuser(window_ms=500, wait_ms=0)
+    fu.push(_s(900), 900)
+    fu.push(_s(900), 901)
+    assert fu.counters["duplicate_rss"] == 1
+    fu.push(_f(1000), 1000)
+    fu.push(_f(1000), 1001)
+    assert fu.counters["duplicate_frames"] == 1
+    fu.push(_f(2000), 2000)
+    assert fu.push(_f(1500), 2100) == []
+    assert fu.counters["late_frames"] == 1
+    fu.push(_s(1200, "old"), 2200)  # no frame to come can use it: t ≤ 2001 − 500
+    assert fu.counters["expired_rss"] == 1
+
+
+def test_output_in_capture_order_across_out_of_order_frames() -> None:
+    fu = Fuser(window_ms=1000, wait_ms=50)
+    fu.push(_f(1066), 1070)
+    fu.push(_f(1000), 1080)  # arrived after a newer frame, but within the wait
+    out = fu.poll(2000)
+    assert [b.t for b in out] == [1000, 1066]
+    assert fu.counters["late_frames"] == 0
+
+
+def test_rejects_bad_settings() -> None:
+    with pytest.raises(ValueError, match="window_ms"):
+        Fuser(window_ms=0)
+    with pytest.raises(ValueError, match="wait_ms"):
+        Fuser(wait_ms=-1)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    times=st.lists(st.integers(0, 5000), min_size=1, max_size=40),
+    frames=st.lists(st.integers(0, 5000), min_size=1, max_size=10, unique=True),
+    jitter=st.lists(st.integers(0, 80), min_size=50, max_size=50),
+)
+def test_equals_offline_bundling_when_delays_are_within_the_wait(
+    times: list[int], frames: list[int], jitter: list[int]
+) -> None:
+    """With every message delayed by less than the wait, the fuser gives exactly the offline
+    bundles: the same frames with the same samples."""
+    samples = [_s(t, f"d{i}") for i, t in enumerate(times)]
+    msgs: list[FgFrame | RssSample] = [*samples, *(_f(t) for t in frames)]
+    msgs.sort(key=lambda m: (m.t, isinstance(m, FgFrame)))
+    offline = [(b.t, b.devices) for b in bundle_frames(msgs, window_ms=700)]
+    arrivals = sorted(
+        ((m.t + jitter[i % len(jitter)], i, m) for i, m in enumerate(msgs)),
+        key=lambda e: (e[0], e[1]),
+    )
+    fu = Fuser(window_ms=700, wait_ms=100)
+    live = []
+    for arr, _, m in arrivals:
+        live += [(b.t, b.devices) for b in fu.push(m, arr)]
+    live += [(b.t, b.devices) for b in fu.flush()]
+    assert live == offline
+    assert fu.counters["late_frames"] == 0
