@@ -19,6 +19,10 @@ from rgbw_service.errors import RgbwError
 COMMANDS: tuple[str, ...] = (
     "rgbw_service.cli.simulate",
     "rgbw_service.cli.eval",
+    "rgbw_service.cli.serve",
+    "rgbw_service.cli.replay",
+    "rgbw_service.cli.record",
+    "rgbw_service.cli.router",
     "rgbw_service.cli.experiment",
     "rgbw_service.cli.bench",
 )

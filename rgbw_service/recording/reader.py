@@ -115,9 +115,13 @@ class Recording:
                 yield index, key, payload
 
     def messages(self) -> Iterator[tuple[int, str, Message]]:
-        """Yield ``(index, key, decoded message)``; a malformed record raises RecordingError."""
+        """Yield ``(index, key, decoded message)`` of the inputs; a malformed record raises
+        RecordingError. Recorded outputs of rgbw-serve (``rgbw record --outputs``) are skipped
+        (read them with :meth:`iter_raw`)."""
         site = self.site.site
         for index, key, payload in self.iter_raw():
+            if keys.is_output(key):
+                continue
             try:
                 parsed = keys.parse_input(key)
                 if parsed.site != site:

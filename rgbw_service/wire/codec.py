@@ -186,6 +186,15 @@ def decode(kind: str, payload: Any) -> Message:
     raise PayloadError(f"kind: expected 'fg' or 'rss', got {kind!r}")
 
 
+def reading_reason_code(reason: str) -> str:
+    """A short counter name for a reason given by :func:`split_rss_values`."""
+    if reason == "unknown antenna":
+        return "unknown_antenna"
+    if "finite" in reason:
+        return "not_finite"
+    return "out_of_range"
+
+
 def split_rss_values(
     sample: RssSample, antennas: Iterable[str] | None = None
 ) -> tuple[RssSample | None, list[tuple[str, str]]]:
@@ -210,3 +219,89 @@ def split_rss_values(
     if not keep:
         return None, bad
     return RssSample(t=sample.t, device=sample.device, rss=keep), bad
+
+
+# -- outputs of rgbw-serve (docs/protocol.md) -------------------------------------------------
+@dataclass(frozen=True)
+class PersonOut:
+    """One located person in an occupancy or identity payload.
+
+    ``x``, ``y`` in metres; ``track`` the track id (None before one is given); ``device`` the
+    assigned device id (None when none is); ``confidence`` in [0, 1]; ``error_m`` an error
+    radius in metres.
+    """
+
+    x: float
+    y: float
+    track: int | None = None
+    device: str | None = None
+    confidence: float = 0.0
+    error_m: float = 1.0
+
+    def as_map(self) -> dict[str, Any]:
+        return {
+            "x": float(self.x),
+            "y": float(self.y),
+            "track": None if self.track is None else int(self.track),
+            "device": self.device,
+            "confidence": float(min(max(self.confidence, 0.0), 1.0)),
+            "error_m": float(self.error_m),
+        }
+
+
+def occupancy_payload(t: int, published: int, people: Iterable[PersonOut]) -> dict[str, Any]:
+    """``rgbw/<site>/occupancy``: ``{"t", "published", "people": [...]}``."""
+    return {"t": int(t), "published": int(published), "people": [p.as_map() for p in people]}
+
+
+def identity_payload(t: int, published: int, person: PersonOut) -> dict[str, Any]:
+    """``rgbw/<site>/identity/<device>``: ``{"t", "published", "device", "x", "y", "track",
+    "confidence", "error_m"}`` (only for a person with a device)."""
+    if person.device is None:
+        raise PayloadError("device: an identity payload needs an assigned device")
+    m = person.as_map()
+    return {
+        "t": int(t),
+        "published": int(published),
+        "device": m["device"],
+        "x": m["x"],
+        "y": m["y"],
+        "track": m["track"],
+        "confidence": m["confidence"],
+        "error_m": m["error_m"],
+    }
+
+
+def _person(p: Any, where: str) -> PersonOut:
+    if not isinstance(p, Mapping):
+        raise PayloadError(f"{where}: expected a map")
+    try:
+        track = p.get("track")
+        device = p.get("device")
+        return PersonOut(
+            x=float(p["x"]),
+            y=float(p["y"]),
+            track=None if track is None else int(track),
+            device=None if device is None else str(device),
+            confidence=float(p.get("confidence", 0.0)),
+            error_m=float(p.get("error_m", float("nan"))),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PayloadError(f"{where}: {exc}") from None
+
+
+def decode_occupancy(payload: Any) -> tuple[int, int, list[PersonOut]]:
+    """Decode an occupancy payload into ``(t, published, people)``."""
+    p = _as_map(payload)
+    t = _int_field(p, "t")
+    published = _int_field(p, "published")
+    people = p.get("people")
+    if not isinstance(people, list):
+        raise PayloadError("people: expected an array")
+    return t, published, [_person(x, f"people.{i}") for i, x in enumerate(people)]
+
+
+def decode_identity(payload: Any) -> tuple[int, int, PersonOut]:
+    """Decode an identity payload into ``(t, published, person)``."""
+    p = _as_map(payload)
+    return _int_field(p, "t"), _int_field(p, "published"), _person(p, "identity")

@@ -98,3 +98,11 @@ def parse_input(key: str) -> ParsedKey:
     raise PayloadError(
         f"key: expected rgbw/<site>/cam/<camera>/fg or rgbw/<site>/rss/<device>, got {key!r}"
     )
+
+
+def is_output(key: str) -> bool:
+    """Whether ``key`` is one of rgbw-serve's published outputs (occupancy or identity)."""
+    parts = str(key).split("/")
+    return (len(parts) == 3 and parts[0] == ROOT and parts[2] == "occupancy") or (
+        len(parts) == 4 and parts[0] == ROOT and parts[2] == "identity"
+    )

@@ -1,0 +1,75 @@
+"""``rgbw record --site SITE -o DIR [--outputs]``: write the live inputs as a recording."""
+
+from __future__ import annotations
+
+import argparse
+import queue
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from rgbw_service.serve.record import Recorder
+from rgbw_service.site.model import load_site
+from rgbw_service.transport._compat import undeclare
+from rgbw_service.transport.zenoh_config import (
+    add_zenoh_arguments,
+    build_config,
+    settings_from_args,
+)
+from rgbw_service.wire import keys
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "record", help="record a site's live inputs (and outputs) from Zenoh"
+    )
+    p.add_argument("--site", type=Path, required=True, help="site file")
+    p.add_argument("-o", "--output", type=Path, required=True, help="recording directory")
+    p.add_argument("--outputs", action="store_true", help="also record occupancy and identity")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    p.add_argument("--reorder-ms", type=int, default=2000, help="reorder buffer, ms")
+    add_zenoh_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    site = load_site(args.site)
+    stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, lambda *_: stop.set())
+    inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    exprs = list(keys.inputs_all(site.site))
+    if args.outputs:
+        exprs += [keys.occupancy(site.site), f"{keys.ROOT}/{site.site}/identity/*"]
+    rec = Recorder(args.output, site, reorder_ms=args.reorder_ms)
+    deadline = None if args.seconds is None else time.monotonic() + args.seconds
+    with zenoh.open(build_config(settings_from_args(args))) as session:
+        subs = [
+            session.declare_subscriber(
+                e, lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes()))
+            )
+            for e in exprs
+        ]
+        try:
+            while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+                try:
+                    key, data = inbox.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                rec.add(key, data)
+        finally:
+            for s in subs:
+                undeclare(s)
+            while True:
+                try:
+                    rec.add(*inbox.get_nowait())
+                except queue.Empty:
+                    break
+            rec.close()
+    c = rec.counters
+    print(f"wrote {c['written']} records; late {c['late']}, invalid {c['invalid']}")
+    return 0

@@ -1,0 +1,119 @@
+"""``rgbw-serve`` (also ``rgbw serve``): the live daemon on Zenoh."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import socket
+import sys
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from rgbw_service.errors import RgbwError
+from rgbw_service.methods import registry
+from rgbw_service.serve.engine import LocalizerEngine
+from rgbw_service.serve.node import ServeNode
+from rgbw_service.serve.service import Service
+from rgbw_service.site.model import load_site
+from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
+from rgbw_service.stream.fuser import DEFAULT_WAIT_MS
+from rgbw_service.transport.publisher import ZenohPublisher
+from rgbw_service.transport.zenoh_config import (
+    add_zenoh_arguments,
+    build_config,
+    settings_from_args,
+)
+
+log = logging.getLogger("rgbw.serve")
+
+DEFAULT_METHOD = "cascade"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--site", type=Path, required=True, help="site file (or a recording dir)")
+    p.add_argument("--model", type=Path, default=None, help="fitted radio model (rgbw calibrate)")
+    p.add_argument(
+        "--method", default=DEFAULT_METHOD, help=f"localization method (default {DEFAULT_METHOD})"
+    )
+    p.add_argument("--camera", default=None, help="camera id (default: the site's first)")
+    p.add_argument("--window-ms", type=int, default=DEFAULT_WINDOW_MS, help="RSS window, ms")
+    p.add_argument(
+        "--wait-ms", type=int, default=DEFAULT_WAIT_MS, help="how long a frame waits for RSS, ms"
+    )
+    p.add_argument("--id", dest="ident", default=None, help="daemon id (default: host-pid)")
+    add_zenoh_arguments(p)
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "serve", help="run the live service on Zenoh (same as rgbw-serve)"
+    )
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def build_service(args: argparse.Namespace, publisher: Any) -> Service:
+    site = load_site(args.site)
+    localizer = registry.build(args.method, site, args.model)
+    return Service(
+        site,
+        LocalizerEngine(localizer),
+        publisher,
+        camera=args.camera,
+        window_ms=args.window_ms,
+        wait_ms=args.wait_ms,
+    )
+
+
+def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    conf = build_config(settings_from_args(args))
+    ident = args.ident or f"{socket.gethostname().split('.')[0]}-{os.getpid()}"
+    stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    with zenoh.open(conf) as session:
+        publisher = ZenohPublisher(session)
+        service = build_service(args, publisher)
+        with ServeNode(session, service, ident=ident):
+            service.start()
+            log.warning(
+                "rgbw-serve %s: site %s, camera %s, method %s",
+                ident,
+                service.site.site,
+                service.camera.id,
+                args.method,
+            )
+            try:
+                stop.wait()
+            finally:
+                service.stop()
+                publisher.close()
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rgbw-serve`` console script."""
+    p = argparse.ArgumentParser(prog="rgbw-serve", description="The rgbw live service on Zenoh.")
+    add_arguments(p)
+    p.add_argument("-v", "--verbose", action="count", default=0)
+    args = p.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return run(args)
+    except RgbwError as exc:
+        print(f"rgbw-serve: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,272 @@
+"""The live service's core, without Zenoh: ingest → fuser → newest-frame slot → engine → outputs.
+
+Two worker threads, no work in the transport's callbacks:
+
+- the **ingest** thread drains the input queue (which transport callbacks only append to),
+  decodes and checks each message (counting every invalid one by reason), feeds the
+  :class:`~rgbw_service.stream.fuser.Fuser` and puts released frames in a
+  :class:`~rgbw_service.serve.latest.LatestSlot`;
+- the **compute** thread takes the newest frame, runs the engine (localization, tracking,
+  identity) and publishes occupancy and identity payloads through a
+  :class:`~rgbw_service.transport.publisher.Publisher`.
+
+The last outputs are kept, ready-serialised, for the state queryables; :meth:`Service.snapshot`
+gives the counters for the status queryable. Everything here runs on an in-memory bus in tests.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+
+from rgbw_service.errors import PayloadError
+from rgbw_service.serve.latest import LatestSlot
+from rgbw_service.site.model import Site
+from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
+from rgbw_service.stream.fuser import DEFAULT_WAIT_MS, Fuser
+from rgbw_service.transport.publisher import Publisher
+from rgbw_service.wire import codec, keys
+from rgbw_service.wire.codec import FgFrame, PersonOut, RssSample
+
+log = logging.getLogger(__name__)
+
+
+def wall_ms() -> int:
+    return time.time_ns() // 1_000_000
+
+
+class Engine(Protocol):
+    """Turns a synchronised frame into located people (with track and device when known)."""
+
+    def process(self, frame: FrameBundle) -> list[PersonOut]: ...
+
+
+class Service:
+    """The pipeline of ``rgbw-serve`` for one site and one camera.
+
+    Parameters
+    ----------
+    site : the site (its id, camera and antennas define what is accepted)
+    engine : the frame → people engine
+    publisher : where occupancy and identity payloads go
+    camera : the camera localized (default: the site's first); frames of others are counted
+    window_ms, wait_ms : the fuser's RSS window and bounded wait
+    clock_ms : wall clock in UNIX ms (injectable for tests)
+    on_output : called by the compute thread after each published frame (tests, demo view)
+    """
+
+    def __init__(
+        self,
+        site: Site,
+        engine: Engine,
+        publisher: Publisher,
+        *,
+        camera: str | None = None,
+        window_ms: int = DEFAULT_WINDOW_MS,
+        wait_ms: int = DEFAULT_WAIT_MS,
+        clock_ms: Callable[[], int] = wall_ms,
+        on_output: Callable[[FrameBundle, list[PersonOut], int], None] | None = None,
+    ) -> None:
+        self.site = site
+        self.camera = site.camera(camera)
+        self.engine = engine
+        self.publisher = publisher
+        self.clock_ms = clock_ms
+        self.on_output = on_output
+        self.fuser = Fuser(window_ms=window_ms, wait_ms=wait_ms, camera=self.camera.id)
+        self.slot: LatestSlot[FrameBundle] = LatestSlot()
+        self.inbox: queue.SimpleQueue[tuple[str, bytes, int]] = queue.SimpleQueue()
+        self.counters: Counter[str] = Counter()
+        self._antennas = frozenset(site.antenna_ids)
+        self._lock = threading.Lock()
+        self._latency_ms: deque[int] = deque(maxlen=2000)
+        self._state_occupancy: bytes | None = None
+        self._state_identity: dict[str, bytes] = {}
+        self._threads: list[threading.Thread] = []
+        self._stop = threading.Event()
+        self._occupancy_key = keys.occupancy(site.site)
+
+    def _inc(self, key: str, n: int = 1) -> None:
+        with self._lock:
+            self.counters[key] += n
+
+    # -- transport side: must stay trivial (runs in Zenoh callbacks) ----------------------------
+    def submit(self, key: str, payload: bytes, arrival_ms: int | None = None) -> None:
+        """Hand one received message to the ingest thread (no work done here)."""
+        self.inbox.put((key, payload, self.clock_ms() if arrival_ms is None else arrival_ms))
+
+    # -- ingest thread --------------------------------------------------------------------------
+    def _decode(self, key: str, payload: bytes) -> codec.Message | None:
+        try:
+            parsed = keys.parse_input(key)
+            if parsed.site != self.site.site:
+                raise PayloadError(f"site {parsed.site!r} is not {self.site.site!r}")
+            msg = codec.decode(parsed.kind, payload)
+            if isinstance(msg, FgFrame):
+                if msg.camera != parsed.name:
+                    raise PayloadError(f"camera {msg.camera!r} differs from the key's")
+                if msg.camera == self.camera.id and msg.mask.shape != (
+                    self.camera.height,
+                    self.camera.width,
+                ):
+                    raise PayloadError(
+                        f"mask: expected {self.camera.width}×{self.camera.height} for camera "
+                        f"{msg.camera!r}, got {msg.width}×{msg.height}"
+                    )
+            elif msg.device != parsed.name:
+                raise PayloadError(f"device {msg.device!r} differs from the key's")
+        except PayloadError as exc:
+            self._inc("invalid", 1)
+            self._inc(f"invalid:{str(exc).split(':')[0]}", 1)
+            if self.counters["invalid"] <= 20 or self.counters["invalid"] % 1000 == 0:
+                log.warning(
+                    "invalid message on %s (%d so far): %s", key, self.counters["invalid"], exc
+                )
+            return None
+        if isinstance(msg, RssSample):
+            clean, bad = codec.split_rss_values(msg, self._antennas)
+            for _, reason in bad:
+                self._inc("rejected_readings", 1)
+                self._inc(f"rejected_reading:{codec.reading_reason_code(reason)}", 1)
+            if clean is None:
+                self._inc("invalid", 1)
+                self._inc("invalid:no usable reading", 1)
+                return None
+            self._inc("rss_received", 1)
+            return clean
+        self._inc("frames_received", 1)
+        return msg
+
+    def ingest_step(self, timeout: float = 0.01) -> int:
+        """Process what is in the inbox (waiting up to ``timeout`` s for the first message),
+        release the frames whose wait is over; returns the number of messages handled."""
+        n = 0
+        try:
+            item = self.inbox.get(timeout=timeout)
+        except queue.Empty:
+            item = None
+        while item is not None:
+            key, payload, arrival = item
+            msg = self._decode(key, payload)
+            if msg is not None:
+                for b in self.fuser.push(msg, arrival):
+                    self.slot.put(b)
+            n += 1
+            try:
+                item = self.inbox.get_nowait()
+            except queue.Empty:
+                item = None
+        for b in self.fuser.poll(self.clock_ms()):
+            self.slot.put(b)
+        return n
+
+    def drain(self) -> None:
+        """Release every frame still held by the fuser (end of a stream)."""
+        self.ingest_step(timeout=0)
+        for b in self.fuser.flush():
+            self.slot.put(b)
+
+    # -- compute thread -------------------------------------------------------------------------
+    def compute_step(self, timeout: float = 0.05) -> bool:
+        """Localize the newest frame, if any, and publish; returns whether a frame was done."""
+        frame = self.slot.get(timeout)
+        if frame is None:
+            return False
+        try:
+            people = self.engine.process(frame)
+        except Exception as exc:  # one bad frame must not stop the service
+            self._inc("engine_errors", 1)
+            log.exception("engine failed on frame t=%d: %s", frame.t, exc)
+            return True
+        self.publish(frame, people)
+        return True
+
+    def publish(self, frame: FrameBundle, people: list[PersonOut]) -> None:
+        now = self.clock_ms()
+        occ = codec.pack(codec.occupancy_payload(frame.t, now, people))
+        self.publisher.put(self._occupancy_key, occ)
+        ident: dict[str, bytes] = {}
+        for p in people:
+            if p.device is not None:
+                data = codec.pack(codec.identity_payload(frame.t, now, p))
+                self.publisher.put(keys.identity(self.site.site, p.device), data)
+                ident[p.device] = data
+        with self._lock:
+            self._state_occupancy = occ
+            self._state_identity.update(ident)
+            self._latency_ms.append(now - frame.t)
+        self._inc("frames_published", 1)
+        self._inc("identity_published", len(ident))
+        if self.on_output is not None:
+            self.on_output(frame, people, now)
+
+    # -- state for queryables (called from Zenoh callbacks: short lock, ready bytes) ------------
+    def state_occupancy(self) -> bytes | None:
+        with self._lock:
+            return self._state_occupancy
+
+    def state_identity(self, device: str = "*") -> list[tuple[str, bytes]]:
+        with self._lock:
+            items = list(self._state_identity.items())
+        return [
+            (keys.state_identity(self.site.site, d), data)
+            for d, data in items
+            if device == "*" or d == device
+        ]
+
+    def snapshot(self) -> dict[str, Any]:
+        """Counters and health for the status queryable (cheap; no waiting)."""
+        with self._lock:
+            lat = np.array(self._latency_ms, dtype=float)
+            counts = dict(self.counters)
+        for _ in range(3):  # the ingest thread may add a key while we copy
+            try:
+                counts.update({f"fuser:{k}": v for k, v in dict(self.fuser.counters).items()})
+                break
+            except RuntimeError:
+                continue
+        counts["frames_skipped"] = self.slot.skipped
+        out: dict[str, Any] = {"counters": counts, "health": "ok"}
+        if lat.size:
+            p50, p99 = np.percentile(lat, [50, 99])
+            out["latency_ms"] = {"p50": float(p50), "p99": float(p99), "max": float(lat.max())}
+        if counts.get("engine_errors", 0):
+            out["health"] = "degraded"
+        return out
+
+    # -- threads --------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the ingest and compute threads."""
+        self._stop.clear()
+
+        def ingest() -> None:
+            last_log = time.monotonic()
+            while not self._stop.is_set():
+                self.ingest_step(timeout=0.01)
+                if time.monotonic() - last_log > 30:
+                    last_log = time.monotonic()
+                    log.info("counters: %s", self.snapshot()["counters"])
+
+        def compute() -> None:
+            while not self._stop.is_set():
+                self.compute_step(timeout=0.05)
+
+        self._threads = [
+            threading.Thread(target=ingest, name="rgbw-ingest", daemon=True),
+            threading.Thread(target=compute, name="rgbw-compute", daemon=True),
+        ]
+        for th in self._threads:
+            th.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        for th in self._threads:
+            th.join(timeout=5)
+        self._threads = []

@@ -1,0 +1,147 @@
+"""The live pipeline on an in-memory bus: no Zenoh, deterministic clock."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import msgpack
+import numpy as np
+from serve_fakes import OracleEngine, write_scene
+
+from rgbw_service.serve.latest import LatestSlot
+from rgbw_service.serve.service import Service
+from rgbw_service.transport.publisher import MemoryPublisher
+from rgbw_service.wire import codec, keys
+from rgbw_service.wire.codec import FgFrame, RssSample
+
+
+class Clock:
+    def __init__(self, t: int) -> None:
+        self.t = t
+
+    def __call__(self) -> int:
+        return self.t
+
+
+def _feed(service: Service, rec_dir: Path, clock: Clock, delay_ms: int = 20) -> None:
+    from rgbw_service.recording import Recording
+
+    for _, key, payload in Recording(rec_dir).iter_raw():
+        clock.t = payload["t"] + delay_ms
+        service.submit(key, codec.pack(payload))
+        service.ingest_step(timeout=0)
+        while service.compute_step(timeout=0):
+            pass
+    service.drain()
+    while service.compute_step(timeout=0):
+        pass
+
+
+def test_every_frame_published_with_truth(tmp_path: Path) -> None:
+    rec = write_scene(tmp_path)
+    pub = MemoryPublisher()
+    clock = Clock(0)
+    svc = Service(rec.site, OracleEngine(rec), pub, wait_ms=50, clock_ms=clock)
+    _feed(svc, tmp_path, clock)
+    occ = [codec.decode_occupancy(p) for k, p in pub.sent if k == keys.occupancy("lab")]
+    assert len(occ) == 30
+    assert [t for t, _, _ in occ] == sorted(t for t, _, _ in occ)
+    t, published, people = occ[5]
+    assert published >= t and len(people) == 2
+    assert {p.device for p in people} == {"aa:bb:cc:00:00:01", None}
+    ident = [k for k, _ in pub.sent if k.startswith("rgbw/lab/identity/")]
+    assert len(ident) == 30 and set(ident) == {keys.identity("lab", "aa:bb:cc:00:00:01")}
+    snap = svc.snapshot()
+    assert snap["counters"]["frames_published"] == 30
+    assert snap["counters"]["rss_received"] == 8
+    assert snap["health"] == "ok" and "p99" in snap["latency_ms"]
+    # State for late joiners: the last occupancy and the device's last identity.
+    assert svc.state_occupancy() == [p for k, p in pub.sent if k == keys.occupancy("lab")][-1]
+    [(skey, sdata)] = svc.state_identity("*")
+    assert skey == keys.state_identity("lab", "aa:bb:cc:00:00:01")
+    assert msgpack.unpackb(sdata)["device"] == "aa:bb:cc:00:00:01"
+    assert svc.state_identity("nobody") == []
+
+
+def test_malformed_messages_counted_and_good_ones_flow(tmp_path: Path) -> None:
+    rec = write_scene(tmp_path, frames=4)
+    pub = MemoryPublisher()
+    clock = Clock(0)
+    svc = Service(rec.site, OracleEngine(rec), pub, wait_ms=0, clock_ms=clock)
+    bad = [
+        ("rgbw/lab/rss/d1", b"\xc1"),  # not msgpack
+        ("rgbw/lab/rss/d1", codec.pack({"t": 1, "device": "d2", "rss": {"A1": -50.0}})),
+        ("rgbw/lab/rss/d1", codec.pack({"t": 1, "device": "d1", "rss": {"A9": -50.0}})),
+        ("rgbw/shop/rss/d1", codec.pack({"t": 1, "device": "d1", "rss": {"A1": -50.0}})),
+        ("rgbw/lab/cam/cam0/fg", codec.encode(FgFrame(1, "cam0", np.zeros((5, 5), bool)))),
+    ]
+    for k, p in bad:
+        svc.submit(k, p, arrival_ms=0)
+    svc.submit(
+        "rgbw/lab/rss/d1",
+        codec.encode(RssSample(2, "d1", {"A1": -50.0, "A2": float("nan")})),
+        arrival_ms=0,
+    )
+    svc.ingest_step(timeout=0)
+    c = svc.snapshot()["counters"]
+    assert c["invalid"] == 5
+    assert c["rejected_readings"] == 2  # A9 unknown, A2 NaN
+    assert c["rejected_reading:unknown_antenna"] == 1 and c["rejected_reading:not_finite"] == 1
+    assert c["rss_received"] == 1
+    _feed(svc, tmp_path, clock)
+    assert svc.snapshot()["counters"]["frames_published"] == 4
+
+
+def test_engine_errors_do_not_stop_the_service(tmp_path: Path) -> None:
+    rec = write_scene(tmp_path, frames=5)
+
+    class Flaky(OracleEngine):
+        def process(self, frame):  # type: ignore[no-untyped-def]
+            if len(self.seen) == 2:
+                self.seen.append(frame.t)
+                raise RuntimeError("boom")
+            return super().process(frame)
+
+    pub = MemoryPublisher()
+    clock = Clock(0)
+    svc = Service(rec.site, Flaky(rec), pub, wait_ms=0, clock_ms=clock)
+    _feed(svc, tmp_path, clock)
+    snap = svc.snapshot()
+    assert snap["counters"]["engine_errors"] == 1 and snap["health"] == "degraded"
+    assert snap["counters"]["frames_published"] == 4
+
+
+def test_slow_engine_processes_newest_frame_and_counts_skips(tmp_path: Path) -> None:
+    rec = write_scene(tmp_path, frames=30)
+    pub = MemoryPublisher()
+    engine = OracleEngine(rec, delay_s=0.02)
+    svc = Service(rec.site, engine, pub, wait_ms=0)
+    svc.start()
+    try:
+        from rgbw_service.recording import Recording
+
+        for _, key, payload in Recording(tmp_path).iter_raw():
+            svc.submit(key, codec.pack(payload))
+            time.sleep(0.002)  # frames arrive every ~4 ms, the engine takes 20 ms
+        deadline = time.monotonic() + 5
+        while svc.slot.put_count < 30 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.1)
+    finally:
+        svc.stop()
+    snap = svc.snapshot()["counters"]
+    assert snap["frames_skipped"] > 0  # the engine keeps up with a third of the frames
+    assert snap["frames_published"] + snap["frames_skipped"] == 30
+    assert engine.seen == sorted(engine.seen)
+
+
+def test_latest_slot() -> None:
+    slot: LatestSlot[int] = LatestSlot(capacity=2)
+    assert slot.get(timeout=0) is None
+    for i in range(5):
+        slot.put(i)
+    assert slot.skipped == 3 and len(slot) == 2
+    assert slot.get(timeout=0) == 3 and slot.get(timeout=0) == 4
+    slot.close()
+    assert slot.get(timeout=1) is None
