@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from serve_fakes import OracleEngine, write_scene
 
 from rgbw_service.cli.main import build_parser
 from rgbw_service.recording import Recording
@@ -22,7 +23,6 @@ from rgbw_service.transport import (
     loopback_settings,
 )
 from rgbw_service.wire import codec, keys
-from serve_fakes import OracleEngine, write_scene
 
 
 def wait_for(cond: Callable[[], object], timeout: float = 10.0) -> None:

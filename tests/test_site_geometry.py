@@ -68,7 +68,12 @@ def _brute_force_rect(cam: Camera, person: Person, x: float, y: float) -> tuple[
     pts = []
     for a in s:
         for zz in z:
-            pts += [[x + a, y - hw, zz], [x + a, y + hw, zz], [x - hw, y + a, zz], [x + hw, y + a, zz]]
+            pts += [
+                [x + a, y - hw, zz],
+                [x + a, y + hw, zz],
+                [x - hw, y + a, zz],
+                [x + hw, y + a, zz],
+            ]
     uv, depth = project(cam.matrix, np.array(pts))
     if np.any(depth <= 1e-3):
         return None
