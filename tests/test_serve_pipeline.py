@@ -145,3 +145,27 @@ def test_latest_slot() -> None:
     assert slot.get(timeout=0) == 3 and slot.get(timeout=0) == 4
     slot.close()
     assert slot.get(timeout=1) is None
+
+
+def test_replay_keeps_the_schedule_and_shifts_loops(tmp_path: Path) -> None:
+    from rgbw_service.recording import Recording
+    from rgbw_service.serve.replay import replay
+
+    rec = write_scene(tmp_path, frames=5, period_ms=100)
+    now = [0.0]
+    slept: list[float] = []
+
+    def sleep(s: float) -> None:
+        slept.append(round(s, 6))
+        now[0] += s
+
+    pub = MemoryPublisher()
+    stats = replay(rec, pub, speed=2.0, loop=True, max_passes=2, clock=lambda: now[0], sleep=sleep)
+    assert stats.passes == 2 and stats.published == 2 * 6
+    # Frames 100 ms apart at speed 2 are published 50 ms apart.
+    assert 0.05 in slept
+    ts = [msgpack.unpackb(p)["t"] for _, p in pub.sent]
+    assert ts == sorted(ts)  # the second pass is shifted after the first
+    first = [p for _, p in pub.sent[:6]]
+    original = [codec.pack(p) for _, _, p in Recording(tmp_path).iter_raw()]
+    assert first == original  # byte for byte

@@ -71,7 +71,7 @@ def test_replay_serve_subscriber_and_late_joiner(
         fg = src.declare_publisher(keys.fg("lab", "cam0"))
         wait_for(lambda: fg.matching_status.matching)
         _matched(serve, keys.occupancy("lab"))
-        stats = replay(rec, pub, speed=4.0, retime=False)
+        stats = replay(rec, pub, speed=4.0)
         assert stats.published == 20 + 5
         wait_for(lambda: svc.snapshot()["counters"].get("frames_published", 0) == 20)
         wait_for(lambda: len(got) == 20)
@@ -110,7 +110,7 @@ def test_malformed_payloads_are_counted_while_good_ones_flow(
         for _ in range(5):
             junk.put(b"\x00not msgpack")
         pub = ZenohPublisher(src)
-        replay(rec, pub, speed=2.0, retime=False)
+        replay(rec, pub, speed=2.0)
         wait_for(lambda: svc.snapshot()["counters"].get("frames_published", 0) == 10)
         wait_for(lambda: svc.snapshot()["counters"].get("invalid", 0) == 5)
         junk.undeclare()
@@ -133,7 +133,7 @@ def test_restart_resumes(
         try:
             _matched(serve, keys.occupancy("lab"))
             _matched(src, keys.fg("lab", "cam0"))
-            replay(rec, pub, speed=2.0, retime=False)
+            replay(rec, pub, speed=2.0)
             wait_for(lambda n=run: len(got) == 10 * (n + 1))
         finally:
             svc.stop()
@@ -167,7 +167,7 @@ def test_client_mode_through_rgbw_router(tmp_path: Path) -> None:
                 pub = ZenohPublisher(b)
                 _matched(a, keys.occupancy("lab"))
                 _matched(b, keys.fg("lab", "cam0"))
-                replay(rec, pub, speed=2.0, retime=False)
+                replay(rec, pub, speed=2.0)
                 wait_for(lambda: len(got) == 8)
                 pub.close()
             finally:

@@ -11,7 +11,7 @@ from typing import Any
 import zenoh
 
 from rgbw_service.recording.reader import Recording
-from rgbw_service.serve.replay import replay
+from rgbw_service.serve.replay import replay, retime_offset
 from rgbw_service.transport.publisher import ZenohPublisher
 from rgbw_service.transport.zenoh_config import (
     add_zenoh_arguments,
@@ -41,8 +41,9 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, lambda *_: stop.set())
     conf = build_config(settings_from_args(args))
     with zenoh.open(conf) as session, ZenohPublisher(session) as pub:
+        offset = retime_offset(rec) if args.retime else 0
         stats = replay(
-            rec, pub, speed=args.speed, loop=args.loop, retime=args.retime, should_stop=stop.is_set
+            rec, pub, speed=args.speed, loop=args.loop, offset_ms=offset, should_stop=stop.is_set
         )
     print(
         f"published {stats.published} records in {stats.passes} pass(es); "

@@ -2,8 +2,8 @@
 
 Record k (capture time t_k) is published at ``start + (t_k − t_0) / speed`` of the wall clock.
 Payloads are ``pack(payload)`` of the recorded maps, so the first pass is byte for byte what was
-recorded. With ``retime`` every ``t`` is shifted so that the first record is "now" (latency
-measurements then make sense); with ``loop`` pass n shifts times by n × the recording's span
+recorded. With ``offset_ms`` every ``t`` is shifted by that much (:func:`retime_offset` makes the
+first record "now", so that latency measurements make sense); with ``loop`` pass n shifts times by n × the recording's span
 (plus one frame period), so that a live fuser sees time moving forward.
 """
 
@@ -35,17 +35,28 @@ def _records(rec: Recording) -> Iterator[tuple[str, int, dict[str, Any]]]:
         yield key, t, payload
 
 
+def first_time(rec: Recording) -> int | None:
+    """Capture time of the recording's first record (None when it is empty)."""
+    first = next(_records(rec), None)
+    return None if first is None else first[1]
+
+
+def retime_offset(rec: Recording) -> int:
+    """The offset that makes the recording's first record happen now (UNIX ms)."""
+    t0 = first_time(rec)
+    return 0 if t0 is None else time.time_ns() // 1_000_000 - t0
+
+
 def replay(
     rec: Recording,
     publisher: Publisher,
     *,
     speed: float = 1.0,
     loop: bool = False,
-    retime: bool = False,
+    offset_ms: int = 0,
     max_passes: int | None = None,
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
-    now_ms: Callable[[], int] = lambda: time.time_ns() // 1_000_000,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> ReplayStats:
     """Publish ``rec`` through ``publisher``; see the module docstring.
@@ -60,7 +71,7 @@ def replay(
         return stats
     t0 = first[1]
     span = 0
-    offset = (now_ms() - t0) if retime else 0
+    offset = int(offset_ms)
     while True:
         start = clock()
         last_t = t0
