@@ -3,8 +3,9 @@
 Record k (capture time t_k) is published at ``start + (t_k − t_0) / speed`` of the wall clock.
 Payloads are ``pack(payload)`` of the recorded maps, so the first pass is byte for byte what was
 recorded. With ``offset_ms`` every ``t`` is shifted by that much (:func:`retime_offset` makes the
-first record "now", so that latency measurements make sense); with ``loop`` pass n shifts times by n × the recording's span
-(plus one frame period), so that a live fuser sees time moving forward.
+first record "now", so that latency measurements make sense); with ``loop`` pass n shifts
+times by n × the recording's span (plus one frame period), so that a live fuser sees time
+moving forward.
 """
 
 from __future__ import annotations
