@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 EXPERIMENT_MODULES: tuple[str, ...] = ()
-BENCH_MODULES: tuple[str, ...] = ()
+BENCH_MODULES: tuple[str, ...] = ("rgbw_service.bench.serve",)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,1 @@
+"""Benchmarks behind ``rgbw bench NAME`` (speed is measured here, never in unit tests)."""
