@@ -23,8 +23,10 @@ COMMANDS: tuple[str, ...] = (
     "rgbw_service.cli.replay",
     "rgbw_service.cli.record",
     "rgbw_service.cli.router",
+    "rgbw_service.cli.camera",
     "rgbw_service.cli.experiment",
     "rgbw_service.cli.bench",
+    "rgbw_service.cli.site",
 )
 
 

@@ -1,0 +1,159 @@
+"""The camera agent: capture → background subtraction → ``rgbw/<site>/cam/<camera>/fg``.
+
+The loop captures a frame, stamps it with the wall clock (UNIX ms) right after capture, updates
+the background model and publishes the mask. When the stream drops (a read fails on a live
+source) or cannot be opened, the agent releases it and reconnects with exponential back-off
+(logged). A file source ends the run at its end (or starts again with ``loop``). Counters:
+``captured``, ``published``, ``failed`` (publish errors and unreadable frames), ``learning``
+(frames used only to learn the background), ``reconnects``, ``open_failures``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from rgbw_service.camera.source import FrameSource, RateLimiter, SourceFactory
+from rgbw_service.camera.subtract import ForegroundExtractor
+from rgbw_service.errors import InputError
+from rgbw_service.site.model import Site
+from rgbw_service.transport.publisher import Publisher
+from rgbw_service.wire import codec, keys
+
+log = logging.getLogger(__name__)
+
+
+class CameraAgent:
+    """Publish the foreground masks of one camera of a site.
+
+    Parameters
+    ----------
+    site, camera : the site and the id of the camera this agent is
+    source_factory : opens the frame source (called again to reconnect)
+    publisher : where masks go
+    extractor : the background model (default: MOG2 at the camera's mask size)
+    max_fps : cap on the capture rate (None: the source's pace; files default to their fps)
+    backoff_s : (first, maximum) reconnect delays, seconds
+    loop : start a file again at its end
+    clock_ms, sleep : injectable wall clock (UNIX ms) and sleep, for tests
+    """
+
+    def __init__(
+        self,
+        site: Site,
+        camera: str,
+        source_factory: SourceFactory,
+        publisher: Publisher,
+        *,
+        extractor: ForegroundExtractor | None = None,
+        max_fps: float | None = None,
+        backoff_s: tuple[float, float] = (0.5, 30.0),
+        loop: bool = False,
+        clock_ms: Callable[[], int] = lambda: time.time_ns() // 1_000_000,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.site = site
+        self.camera = site.camera(camera)
+        self.key = keys.fg(site.site, self.camera.id)
+        self.source_factory = source_factory
+        self.publisher = publisher
+        self.extractor = extractor or ForegroundExtractor(
+            out_size=(self.camera.width, self.camera.height)
+        )
+        if self.extractor.out_size != (self.camera.width, self.camera.height):
+            raise InputError(
+                f"extractor.out_size: expected the camera's mask size "
+                f"{self.camera.width}×{self.camera.height}, got {self.extractor.out_size}"
+            )
+        self.max_fps = max_fps
+        self.backoff_s = backoff_s
+        self.loop = loop
+        self.clock_ms = clock_ms
+        self.sleep = sleep
+        self.counters: Counter[str] = Counter()
+        self._lock = threading.Lock()
+        self.stop_event = threading.Event()
+
+    def _inc(self, key: str) -> None:
+        with self._lock:
+            self.counters[key] += 1
+
+    def snapshot(self) -> dict[str, Any]:
+        """Counters for the status queryable."""
+        with self._lock:
+            c = dict(self.counters)
+        health = "ok" if c.get("published", 0) or c.get("learning", 0) else "starting"
+        if c.get("open_failures", 0) and not c.get("captured", 0):
+            health = "no source"
+        return {"counters": c, "health": health, "camera": self.camera.id}
+
+    def _open(self) -> FrameSource | None:
+        try:
+            return self.source_factory()
+        except (InputError, OSError) as exc:
+            self._inc("open_failures")
+            log.warning("camera %s: cannot open the source: %s", self.camera.id, exc)
+            return None
+
+    def run(self, *, max_frames: int | None = None) -> Counter[str]:
+        """Capture until stopped, the file ends, or ``max_frames`` were captured."""
+        delay = self.backoff_s[0]
+        source: FrameSource | None = None
+        limiter: RateLimiter | None = None
+        while not self.stop_event.is_set():
+            if max_frames is not None and self.counters["captured"] >= max_frames:
+                break
+            if source is None:
+                source = self._open()
+                if source is None:
+                    log.warning("camera %s: retrying in %.1f s", self.camera.id, delay)
+                    self.sleep(delay)
+                    delay = min(delay * 2, self.backoff_s[1])
+                    continue
+                fps = self.max_fps
+                if fps is None and not source.is_live:
+                    fps = getattr(source, "fps", None)
+                limiter = RateLimiter(fps, sleep=self.sleep)
+            assert limiter is not None
+            limiter.wait()
+            frame = source.read()
+            t = self.clock_ms()
+            if frame is None:
+                live = source.is_live
+                source.release()
+                source = None
+                if live:  # the stream dropped: reconnect after a back-off
+                    self._inc("reconnects")
+                    log.warning(
+                        "camera %s: stream dropped; reconnecting in %.1f s", self.camera.id, delay
+                    )
+                    self.sleep(delay)
+                    delay = min(delay * 2, self.backoff_s[1])
+                    continue
+                if self.loop:  # a file at its end: from the start again
+                    continue
+                break
+            delay = self.backoff_s[0]
+            self._inc("captured")
+            try:
+                mask = self.extractor.apply(frame)
+            except InputError as exc:
+                self._inc("failed")
+                log.warning("camera %s: bad frame: %s", self.camera.id, exc)
+                continue
+            if mask is None:
+                self._inc("learning")
+                continue
+            try:
+                self.publisher.put(self.key, codec.encode(codec.FgFrame(t, self.camera.id, mask)))
+                self._inc("published")
+            except Exception as exc:  # a transport error must not kill the capture loop
+                self._inc("failed")
+                log.warning("camera %s: publish failed: %s", self.camera.id, exc)
+        if source is not None:
+            source.release()
+        return self.counters

@@ -1,0 +1,83 @@
+"""``rgbw camera --site SITE --camera ID --source FILE|rtsp://…|INDEX``: the camera agent."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from rgbw_service.camera.agent import CameraAgent
+from rgbw_service.camera.source import open_source
+from rgbw_service.camera.subtract import ForegroundExtractor
+from rgbw_service.site.model import load_site
+from rgbw_service.transport.presence import Presence
+from rgbw_service.transport.publisher import ZenohPublisher
+from rgbw_service.transport.zenoh_config import (
+    add_zenoh_arguments,
+    build_config,
+    settings_from_args,
+)
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "camera", help="capture a camera, subtract the background, publish foreground masks"
+    )
+    p.add_argument("--site", type=Path, required=True, help="site file")
+    p.add_argument("--camera", required=True, help="the camera's id in the site file")
+    p.add_argument("--source", required=True, help="video file, rtsp://… URL or device index")
+    p.add_argument("--max-fps", type=float, default=None, help="cap on the capture rate")
+    p.add_argument("--method", choices=("mog2", "knn"), default="mog2")
+    p.add_argument("--learning-frames", type=int, default=30, help="background-only frames")
+    p.add_argument("--loop", action="store_true", help="start a file again at its end")
+    p.add_argument("--id", dest="ident", default=None, help="agent id (default: the camera id)")
+    add_zenoh_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    site = load_site(args.site)
+    cam = site.camera(args.camera)
+    extractor = ForegroundExtractor(
+        out_size=(cam.width, cam.height), method=args.method, learning_frames=args.learning_frames
+    )
+    with zenoh.open(build_config(settings_from_args(args))) as session:
+        publisher = ZenohPublisher(session)
+        agent = CameraAgent(
+            site,
+            cam.id,
+            lambda: open_source(args.source),
+            publisher,
+            extractor=extractor,
+            max_fps=args.max_fps,
+            loop=args.loop,
+        )
+        if stop is not None:
+            external = stop
+
+            def relay() -> None:
+                external.wait()
+                agent.stop_event.set()
+
+            threading.Thread(target=relay, daemon=True).start()
+        elif threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, lambda *_: agent.stop_event.set())
+        with Presence(
+            session,
+            site=site.site,
+            role="camera",
+            ident=args.ident or cam.id,
+            snapshot=agent.snapshot,
+        ):
+            counters = agent.run()
+        publisher.close()
+    print(
+        f"camera {cam.id}: captured {counters['captured']}, published {counters['published']}, "
+        f"failed {counters['failed']}, reconnects {counters['reconnects']}"
+    )
+    return 0
