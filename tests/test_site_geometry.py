@@ -98,7 +98,7 @@ def test_person_rects_clipped_and_invisible() -> None:
     site = default_site()
     cam, person = site.cameras[0], site.person
     # Behind the camera (which sits at (−1, −1) looking towards +x+y): not visible.
-    rects, vis = person_rects(cam, person, np.array([[-5.0, -5.0], [4.0, 4.0], [-1.05, -1.05]]))
+    rects, vis = person_rects(cam, person, np.array([[-5.0, -5.0], [4.0, 4.0], [-1.5, -1.5]]))
     assert not vis[0] and vis[1] and not vis[2]
     assert (rects[0] == 0).all()
     u0, v0, u1, v1 = rects[1]

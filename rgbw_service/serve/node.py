@@ -60,18 +60,22 @@ class ServeNode:
     def _on_sample(self, sample: zenoh.Sample) -> None:
         self.service.submit(str(sample.key_expr), sample.payload.to_bytes())
 
+    # Queries are finalised on leaving ``with`` so the querier is answered at once.
     def _on_state_occupancy(self, query: zenoh.Query) -> None:
-        data = self.service.state_occupancy()
-        if data is None:
-            query.reply_err(b"no occupancy published yet")
-            return
-        query.reply(keys.state_occupancy(self.service.site.site), data, encoding=self._encoding)
+        with query:
+            data = self.service.state_occupancy()
+            if data is None:
+                query.reply_err(b"no occupancy published yet")
+                return
+            key = keys.state_occupancy(self.service.site.site)
+            query.reply(key, data, encoding=self._encoding)
 
     def _on_state_identity(self, query: zenoh.Query) -> None:
-        asked = zenoh.KeyExpr(str(query.key_expr))
-        for key, data in self.service.state_identity("*"):
-            if asked.intersects(zenoh.KeyExpr(key)):
-                query.reply(key, data, encoding=self._encoding)
+        with query:
+            asked = zenoh.KeyExpr(str(query.key_expr))
+            for key, data in self.service.state_identity("*"):
+                if asked.intersects(zenoh.KeyExpr(key)):
+                    query.reply(key, data, encoding=self._encoding)
 
     def close(self) -> None:
         if self._closed:

@@ -25,14 +25,14 @@ def default_site(
     size : side of the square ground area, metres
 
     The camera is mounted 3 m high just outside the corner (0, 0), looking along the diagonal
-    35° below the horizon with a 90° horizontal field of view: an oblique view under which
+    42° below the horizon with a 90° horizontal field of view: an oblique view under which
     people occlude each other heavily, as in the paper's data (§6.1).
     """
     if not 1 <= antennas <= 4:
         raise ValueError(f"antennas: expected 1 to 4, got {antennas}")
     w, h = DEFAULT_MASK
     P = pinhole_P(
-        x=-1.0, y=-1.0, z=3.0, yaw_deg=45.0, tilt_deg=35.0, hfov_deg=90.0, width=w, height=h
+        x=-1.0, y=-1.0, z=3.0, yaw_deg=45.0, tilt_deg=42.0, hfov_deg=90.0, width=w, height=h
     )
     corners = [(0.0, 0.0), (size, 0.0), (size, size), (0.0, size)]
     return Site.model_validate(

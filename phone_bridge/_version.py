@@ -1,0 +1,3 @@
+"""The phone bridge's version."""
+
+__version__ = "0.1.0"

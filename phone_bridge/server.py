@@ -1,0 +1,92 @@
+"""Run the bridge: a Zenoh session, the presence of role ``bridge``, and uvicorn.
+
+``main(config)`` in the shape of zenoh-python's examples: everything lives inside
+``with zenoh.open(conf) as session:`` and is closed on the way out (Ctrl-C or SIGTERM stop
+uvicorn, which returns here).
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import socket
+from dataclasses import dataclass
+from pathlib import Path
+
+import uvicorn
+import zenoh
+
+from phone_bridge.app import create_app
+from phone_bridge.settings import BridgeSettings
+from phone_bridge.tokens import TokenStore
+from rgbw_service.errors import InputError
+from rgbw_service.site import Site
+from rgbw_service.transport import Presence, ZenohPublisher, ZenohSettings, build_config
+
+log = logging.getLogger(__name__)
+
+
+def default_ident() -> str:
+    """``<hostname>`` turned into a key-expression chunk (the bridge's id in presence keys)."""
+    name = re.sub(r"[^A-Za-z0-9_.:\-]", "-", socket.gethostname()) or "bridge"
+    return name if re.match(r"^[A-Za-z0-9_]", name) else "h" + name
+
+
+@dataclass(frozen=True)
+class ServeOptions:
+    """Where and how to listen for HTTP."""
+
+    host: str = "127.0.0.1"
+    port: int = 8080
+    tls_cert: Path | None = None
+    tls_key: Path | None = None
+    ident: str = "bridge"
+    log_level: str = "info"
+
+    def __post_init__(self) -> None:
+        if (self.tls_cert is None) != (self.tls_key is None):
+            raise InputError(
+                "--tls-cert, --tls-key: give both (a certificate and its key) or neither"
+            )
+        for p in (self.tls_cert, self.tls_key):
+            if p is not None and not p.is_file():
+                raise InputError(f"{p}: no such file (TLS certificate or key)")
+        if not 0 <= self.port <= 65535:
+            raise InputError(f"--port: expected 0..65535, got {self.port}")
+
+
+def serve(
+    *,
+    site: Site,
+    tokens: TokenStore,
+    zenoh_settings: ZenohSettings,
+    options: ServeOptions,
+    settings: BridgeSettings | None = None,
+) -> int:
+    """Serve until interrupted; returns the exit code."""
+    conf = build_config(zenoh_settings)
+    with zenoh.open(conf) as session, ZenohPublisher(session) as publisher:
+        app = create_app(site=site, tokens=tokens, publisher=publisher, settings=settings)
+        snapshot = app.state.bridge.status_snapshot
+        with Presence(
+            session, site=site.site, role="bridge", ident=options.ident, snapshot=snapshot
+        ):
+            config = uvicorn.Config(
+                app,
+                host=options.host,
+                port=options.port,
+                ssl_certfile=None if options.tls_cert is None else str(options.tls_cert),
+                ssl_keyfile=None if options.tls_key is None else str(options.tls_key),
+                log_level=options.log_level,
+                server_header=False,
+            )
+            scheme = "https" if options.tls_cert else "http"
+            log.info(
+                "phone bridge for site %r on %s://%s:%d",
+                site.site,
+                scheme,
+                options.host,
+                options.port,
+            )
+            uvicorn.Server(config).run()
+    return 0

@@ -1,0 +1,70 @@
+"""``rgbw simulate``: write a simulated recording (``docs/simulator.md``)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from pydantic import ValidationError
+
+from rgbw_service.cli.progress import Progress
+from rgbw_service.errors import InputError
+from rgbw_service.sim import SimConfig, simulate
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``simulate`` parser."""
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "simulate",
+        help="write a simulated RGB-W recording (crowd, foreground masks, RSS, truth)",
+        description=(
+            "Simulate the paper's data collection (§6.1): a crowd at about 1 person/m² seen "
+            "obliquely by one camera, phones heard by up to four antennas. Same seed, same bytes."
+        ),
+    )
+    p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
+    p.add_argument("--people", type=int, default=10, help="people in the scene (default 10)")
+    p.add_argument(
+        "--w-fraction", type=float, default=1.0, help="share of people with a phone (default 1)"
+    )
+    p.add_argument("--antennas", type=int, default=4, help="antennas, 1 to 4 (default 4)")
+    p.add_argument("--seconds", type=float, default=60.0, help="duration (default 60)")
+    p.add_argument("--fps", type=float, default=15.0, help="camera frame rate (default 15)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--calibration",
+        action="store_true",
+        help="the labelled-data session instead: one person with a phone walking the whole area",
+    )
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="recording directory")
+    p.set_defaults(func=run)
+
+
+def config_from_args(args: argparse.Namespace) -> SimConfig:
+    """The :class:`SimConfig` of parsed arguments; bad values raise InputError."""
+    fields = {
+        "preset": args.preset,
+        "people": args.people,
+        "w_fraction": args.w_fraction,
+        "antennas": args.antennas,
+        "seconds": args.seconds,
+        "fps": args.fps,
+        "seed": args.seed,
+        "calibration": args.calibration,
+    }
+    try:
+        return SimConfig(**fields)
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        name = str(err["loc"][0]) if err["loc"] else "config"
+        flag = "--" + name.replace("_", "-")
+        msg = err["msg"].removeprefix("Value error, ")
+        raise InputError(f"{flag}: {msg[0].lower() + msg[1:]} (got {err.get('input')!r})") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    with Progress(config.n_frames, "simulate") as progress:
+        out = simulate(config, args.output, progress=progress)
+    print(f"wrote {out} ({config.n_frames} frames, {config.seconds:g} s, preset {config.preset})")
+    return 0
