@@ -16,8 +16,8 @@ demo: $(STAMP)
 	$(BIN)/rgbw demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check rgbw_service phone_bridge tests bench
-	$(BIN)/ruff format --check rgbw_service phone_bridge tests bench
+	$(BIN)/ruff check rgbw_service phone_bridge tests bench examples
+	$(BIN)/ruff format --check rgbw_service phone_bridge tests bench examples
 
 typecheck: $(STAMP)
 	$(BIN)/mypy rgbw_service phone_bridge

@@ -45,7 +45,8 @@ class OracleEngine:
         if self.delay_s:
             time.sleep(self.delay_s)
         self.seen.append(frame.t)
-        tf = self.truth.get(frame.t)
+        # Replays shifted by whole minutes (to look like later frames) map back to the truth.
+        tf = self.truth.get(frame.t) or self.truth.get(T0 + (frame.t - T0) % 60_000)
         if tf is None:
             return []
         return [

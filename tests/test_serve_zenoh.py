@@ -215,3 +215,45 @@ def test_replay_then_record_gives_back_the_same_stream(tmp_path: Path) -> None:
         tmp_path / "in" / "stream.msgpack"
     ).read_bytes()
     assert Recording(out).site == rec.site
+
+
+def test_example_consumer_needs_nothing_from_rgbw(tmp_path: Path) -> None:
+    """examples/lbs_consumer.py, run in a clean interpreter, gets state and live updates."""
+    import subprocess
+    import sys
+
+    rec = write_scene(tmp_path, frames=40)
+    port = free_port()
+    with zenoh.open(build_config(loopback_settings(listen=port))) as serve:
+        svc, node = _start(serve, rec)
+        try:
+            pub = ZenohPublisher(serve)
+            replay(rec, pub, speed=float("inf"))  # local delivery: state exists before the get
+            wait_for(lambda: svc.state_occupancy() is not None)
+            example = Path(__file__).parent.parent / "examples" / "lbs_consumer.py"
+            proc = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-I",
+                    str(example),
+                    "--site",
+                    "lab",
+                    "--connect",
+                    f"tcp/127.0.0.1:{port}",
+                    "--seconds",
+                    "4",
+                ],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            time.sleep(2.0)
+            replay(rec, pub, speed=8.0, offset_ms=60_000)  # later frames: not "late"
+            out, _ = proc.communicate(timeout=30)
+            pub.close()
+        finally:
+            svc.stop()
+            node.close()
+    assert proc.returncode == 0
+    assert "state: 2 people" in out
+    assert "state: aa:bb:cc:00:00:01 at" in out
+    assert "aa:bb:cc:00:00:01: (" in out  # a live identity update
