@@ -1,0 +1,97 @@
+"""``rgbw bench rings``: ring images of one frame (30 devices × 4 antennas, 0.1 m, 8 × 8 m).
+
+Measures the rasterisation the W pipeline does per frame — every device's rings, its image,
+its weighted centre of mass, and the frame's summed image W (Eq. 7) — on the default site.
+The ring radii and widths are random but plausible (r̂ in [0.5, 10] m, width 0.4–2 m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from rgbw_service.bench.machine import machine_info, machine_line
+from rgbw_service.cli import plugins
+from rgbw_service.radio.rings import Ring, RingRasterizer, center_of_mass_spread
+from rgbw_service.site.default import default_site
+from rgbw_service.site.grid import GroundGrid
+
+
+def frame_rings(rng: np.random.Generator, antennas: np.ndarray, devices: int) -> list[list[Ring]]:
+    """Random rings of ``devices`` devices around every antenna (antennas (α, 2))."""
+    out = []
+    for _ in range(devices):
+        r = rng.uniform(0.5, 10.0, len(antennas))
+        w = rng.uniform(0.4, 2.0, len(antennas))
+        out.append(
+            [
+                Ring(
+                    f"A{j}",
+                    float(a[0]),
+                    float(a[1]),
+                    max(float(r[j] - w[j] / 2), 0.0),
+                    float(r[j] + w[j] / 2),
+                )
+                for j, a in enumerate(antennas)
+            ]
+        )
+    return out
+
+
+def run_bench(*, devices: int, step: float, frames: int, seed: int) -> dict[str, object]:
+    site = default_site(step=step)
+    grid = GroundGrid(site.ground)
+    ras = RingRasterizer(grid)
+    rng = np.random.default_rng(seed)
+    work = [frame_rings(rng, site.antenna_xy, devices) for _ in range(frames)]
+    times = []
+    for k, rings in enumerate(work):
+        t0 = time.perf_counter()
+        W = np.zeros(grid.shape, dtype=np.float32)
+        for dev in rings:
+            img = ras.device_image(dev)
+            center_of_mass_spread(grid, img)
+            W += img
+        dt = time.perf_counter() - t0
+        if k >= 3:  # warm-up: distance maps are cached on first use
+            times.append(dt)
+    ms = np.array(times) * 1000.0
+    return {
+        "devices": devices,
+        "antennas": len(site.antennas),
+        "grid": list(grid.shape),
+        "step_m": step,
+        "frames": len(ms),
+        "ms_per_frame_median": float(np.median(ms)),
+        "ms_per_frame_p95": float(np.percentile(ms, 95)),
+        "machine": machine_info(),
+    }
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--devices", type=int, default=30, help="devices per frame")
+    p.add_argument("--step", type=float, default=0.1, help="grid step, m")
+    p.add_argument("--frames", type=int, default=200, help="frames timed")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    res = run_bench(devices=args.devices, step=args.step, frames=args.frames, seed=args.seed)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(
+            f"ring images: {res['devices']} devices × {res['antennas']} antennas on grid "
+            f"{res['grid']} (ny, nx) "
+            f"({res['step_m']} m): median {res['ms_per_frame_median']:.2f} ms/frame, "
+            f"p95 {res['ms_per_frame_p95']:.2f} ms ({res['frames']} frames)"
+        )
+        print(machine_line())
+    return 0
+
+
+plugins.bench(plugins.Entry("rings", "ring images per frame (W pipeline)", add_arguments, run))

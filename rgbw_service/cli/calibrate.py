@@ -1,0 +1,58 @@
+"""``rgbw calibrate RECORDING -o MODEL``: fit the radio model on a calibration walk (§3, §6.1).
+
+The truth comes from the recording's ``truth.csv``; the model (correction, noise classifiers,
+bound regressors, fingerprints) is written as ``rgbw.radio-model/1`` (``docs/radio.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from rgbw_service.radio.model import ModelParams, fit_model
+from rgbw_service.radio.samples import labelled_samples
+from rgbw_service.recording.reader import Recording
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "calibrate",
+        help="fit the radio model (correction, noise SVMs, bound SVRs) on a calibration walk",
+        description="Fit the per-antenna radio model of §3 on a recording with truth.csv.",
+    )
+    p.add_argument("recording", type=Path, help="calibration recording (rgbw.recording/1)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="model file to write")
+    p.add_argument("--lags", type=int, default=ModelParams.lags, help="time steps of Eq. 4")
+    p.add_argument(
+        "--window-ms", type=int, default=ModelParams.window_ms, help="max age of a lag, ms"
+    )
+    p.add_argument(
+        "--no-grid",
+        dest="grid",
+        action="store_false",
+        help="skip the cross-validated choice of the SVM's C and γ",
+    )
+    p.add_argument("--seed", type=int, default=0, help="subsampling seed")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    rec = Recording(args.recording)
+    counters: Counter[str] = Counter()
+    samples = labelled_samples(rec, counters=counters)
+    params = ModelParams(
+        lags=args.lags, window_ms=args.window_ms, svc_grid=args.grid, seed=args.seed
+    )
+    model = fit_model(rec.site, samples, params)
+    model.save(args.output)
+    print(f"fitted on {len(samples)} samples of site {rec.site.site!r} → {args.output}")
+    for j, a in enumerate(model.antenna_ids):
+        print(
+            f"  {a}: a={model.a_[j]:.4g} b={model.b_[j]:.4g} "
+            f"noise share={model.info_['noise_share'][j]:.2f}"
+        )
+    for k, v in sorted(counters.items()):
+        print(f"  left out: {k}: {v}")
+    return 0
