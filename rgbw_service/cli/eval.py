@@ -24,7 +24,19 @@ def register(sub: Any) -> None:
         f"Methods: {listing}",
     )
     p.add_argument("recording", type=Path, help="recording directory (rgbw.recording/1)")
+    p.add_argument(
+        "--task",
+        choices=("localization", "identity"),
+        default="localization",
+        help="localization (default): score detections; identity: score device assignment "
+        "(--method greedy|hungarian|temporal, --detector the localization method)",
+    )
     p.add_argument("--method", required=True, help="method name (see above)")
+    p.add_argument(
+        "--detector",
+        default="cascade",
+        help="identity task: localization method giving the detections (or noisy-truth)",
+    )
     p.add_argument("--model", type=Path, default=None, help="fitted radio model (rgbw calibrate)")
     p.add_argument("--window-ms", type=int, default=DEFAULT_WINDOW_MS, help="RSS window, ms")
     p.add_argument("--threshold", type=float, default=1.0, help="true-positive distance, m")
@@ -49,6 +61,8 @@ def _json_safe(v: Any) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     rec = Recording(args.recording)
+    if args.task == "identity":
+        return _run_identity(rec, args)
     loc = registry.build(args.method, rec.site, args.model)
     res = evaluate(rec, loc, method=args.method, window_ms=args.window_ms, threshold=args.threshold)
     out = res.as_dict()
@@ -60,4 +74,23 @@ def run(args: argparse.Namespace) -> int:
                 print(f"{k}: " + ", ".join(f"{kk}={_fmt(vv)}" for kk, vv in v.items()))
             else:
                 print(f"{k}: {_fmt(v)}")
+    return 0
+
+
+def _run_identity(rec: Recording, args: argparse.Namespace) -> int:
+    from rgbw_service.errors import InputError
+    from rgbw_service.track.evaluate import identity_summary, run_recording
+    from rgbw_service.track.pipeline import METHODS
+
+    if args.method not in METHODS:
+        raise InputError(f"--method: expected one of {', '.join(METHODS)} for --task identity")
+    if args.model is None:
+        raise InputError("--model: the identity task needs a fitted radio model (rgbw calibrate)")
+    run_ = run_recording(rec, model=args.model, detector=args.detector, methods=(args.method,))
+    out = identity_summary(run_, args.method)
+    if args.json:
+        print(json.dumps(_json_safe(out)))
+    else:
+        for k, v in out.items():
+            print(f"{k}: {_fmt(v)}")
     return 0

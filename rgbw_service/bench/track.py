@@ -1,0 +1,100 @@
+"""``rgbw bench track``: tracking and device assignment per frame (12 people, 30 devices).
+
+Times what the identity pipeline adds to a frame once the detections and the W observations
+exist: the tracker update (predict, gated Hungarian, update, initiation, deletion, tracklet
+segmentation), and the temporal model (tracklet links, ring evidence for the devices with a new
+sample at about 3.5 Hz each, the joint assignment). Walkers move at 1–1.5 m/s in an 8 × 8 m
+site at 15 fps; the rings are drawn around the true distances with log-normal noise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from rgbw_service.bench.machine import machine_info, machine_line
+from rgbw_service.cli import plugins
+from rgbw_service.radio.rings import Ring
+from rgbw_service.site.default import default_site
+from rgbw_service.track.identity.base import Observation
+from rgbw_service.track.identity.temporal import TemporalIdentity
+from rgbw_service.track.tracker import Tracker
+
+FPS = 15.0
+
+
+def run_bench(*, people: int, devices: int, frames: int, seed: int) -> dict[str, object]:
+    site = default_site()
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(1.0, 7.0, (people, 2))
+    goal = rng.uniform(1.0, 7.0, (people, 2))
+    carrier = rng.integers(0, people, devices)
+    axy = site.antenna_xy
+    tracker = Tracker()
+    ident = TemporalIdentity.for_site(site)
+    times, t_track = [], []
+    for k in range(frames):
+        d = goal - xy
+        dist = np.linalg.norm(d, axis=1)
+        goal[dist < 0.3] = rng.uniform(1.0, 7.0, (int((dist < 0.3).sum()), 2))
+        xy = xy + d / np.maximum(dist, 1e-9)[:, None] * 1.2 / FPS
+        det = xy + rng.normal(0.0, 0.1, xy.shape)
+        obs = []
+        for i in np.nonzero(rng.random(devices) < 3.5 / FPS)[0]:
+            p = xy[carrier[i]]
+            rings = []
+            for a, (ax, ay) in zip(site.antenna_ids, axy, strict=True):
+                r = float(np.hypot(p[0] - ax, p[1] - ay) * np.exp(rng.normal(0, 0.2)))
+                rings.append(Ring(a, float(ax), float(ay), max(r - 0.6, 0.0), r + 0.6))
+            obs.append(Observation(f"dev{i}", tuple(rings), None))
+        t = round(k * 1000 / FPS)
+        t0 = time.perf_counter()
+        tracks = tracker.update(t, det)
+        t1 = time.perf_counter()
+        ident.on_tracklets(tracker.events)
+        ident.observe(t, obs, tracks)
+        ident.assign(t, tracks)
+        t2 = time.perf_counter()
+        if k >= 30:  # warm-up: tracks are confirmed, every device heard
+            times.append(t2 - t0)
+            t_track.append(t1 - t0)
+    ms = np.array(times) * 1000.0
+    return {
+        "people": people,
+        "devices": devices,
+        "frames": len(ms),
+        "ms_per_frame_median": float(np.median(ms)),
+        "ms_per_frame_p95": float(np.percentile(ms, 95)),
+        "ms_tracker_median": float(np.median(t_track) * 1000.0),
+        "machine": machine_info(),
+    }
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--people", type=int, default=12)
+    p.add_argument("--devices", type=int, default=30)
+    p.add_argument("--frames", type=int, default=600, help="frames timed (+30 warm-up)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    res = run_bench(
+        people=args.people, devices=args.devices, frames=args.frames + 30, seed=args.seed
+    )
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(
+            f"track + identity: {res['people']} people, {res['devices']} devices: "
+            f"median {res['ms_per_frame_median']:.3f} ms/frame, p95 "
+            f"{res['ms_per_frame_p95']:.3f} ms (tracker alone {res['ms_tracker_median']:.3f} ms)"
+        )
+        print(machine_line())
+    return 0
+
+
+plugins.bench(plugins.Entry("track", "tracking + device assignment per frame", add_arguments, run))

@@ -1,0 +1,196 @@
+"""``rgbw experiment table3``: device assignment vs crowd size (paper Table 3) and beyond.
+
+For every evaluation seed a calibration walk (``SimConfig(calibration=True)``, seed
+``calib_offset + seed``) is simulated and a radio model fitted on it; then one scene per crowd
+size is simulated and the three identity methods run side by side on the same tracks:
+``greedy`` and ``hungarian`` (the paper's model) at every anchor point, ``temporal`` (ours).
+Printed: the correct-assignment rate (all anchors, and anchors ≥ 10 s after the device was
+first heard) beside the paper's numbers, tracking MOTA / IDF1, and with ``--plot`` the accuracy
+against observation time. Seeds 1–9 were used for tuning; the default seeds are never those.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import tempfile
+from itertools import pairwise
+from pathlib import Path
+from typing import Any
+
+from rgbw_service.cli import plugins
+from rgbw_service.recording.reader import Recording
+from rgbw_service.track.evaluate import (
+    CURVE_EDGES_S,
+    NOISY_TRUTH,
+    accuracy_curve,
+    identity_summary,
+    run_recording,
+)
+from rgbw_service.track.metrics import mot_scores
+from rgbw_service.track.pipeline import METHODS
+
+PAPER_TABLE3 = {2: (61.7, 64.0), 4: (52.0, 57.2), 6: (45.6, 53.4), 8: (36.1, 45.3),
+                10: (27.3, 30.2), 12: (21.0, 28.6)}  # fmt: skip
+"""Paper Table 3: people → (greedy %, "our model" %)."""
+
+TUNING_SEEDS = frozenset(range(1, 10))
+
+
+def _model(workdir: Path, seed: int, seconds: float, preset: str) -> Path:
+    from rgbw_service.radio.model import fit_model
+    from rgbw_service.radio.modelfile import save_model
+    from rgbw_service.radio.samples import labelled_samples
+    from rgbw_service.sim import SimConfig, simulate
+
+    path = workdir / f"model-{preset}-{seed}.json"
+    if not path.exists():
+        rec_dir = simulate(
+            SimConfig.model_validate(
+                {"preset": preset, "calibration": True, "seed": seed, "seconds": seconds}
+            ),
+            workdir / f"calib-{preset}-{seed}",
+        )
+        rec = Recording(rec_dir)
+        save_model(fit_model(rec.site, labelled_samples(rec)), path)
+    return path
+
+
+def run_table3(args: argparse.Namespace) -> dict[str, Any]:
+    from rgbw_service.sim import SimConfig, simulate
+
+    bad = TUNING_SEEDS & set(args.seeds)
+    if bad and not args.allow_tuning_seeds:
+        raise SystemExit(f"seeds {sorted(bad)} were used for tuning; pass --allow-tuning-seeds")
+    workdir = Path(args.workdir or tempfile.mkdtemp(prefix="rgbw-table3-"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    curves: dict[str, dict[int, list[list[float]]]] = {m: {} for m in METHODS}
+    for n in args.people:
+        agg: dict[str, list[float]] = {}
+        per_seed = []
+        for seed in args.seeds:
+            model = _model(workdir, args.calib_offset + seed, args.calib_seconds, args.preset)
+            cfg = SimConfig.model_validate(
+                {"preset": args.preset, "people": n, "seed": seed, "seconds": args.seconds}
+            )
+            rec_dir = workdir / f"scene-{args.preset}-{n}-{seed}"
+            if not rec_dir.exists():
+                simulate(cfg, rec_dir)
+            run = run_recording(Recording(rec_dir), model=model, detector=args.detector, seed=seed)
+            res: dict[str, Any] = {"seed": seed, "ms_per_frame_tracker": run.ms_per_frame}
+            for m in METHODS:
+                s = identity_summary(run, m)
+                res[m] = s
+                for k in ("accuracy", "accuracy_after_10s"):
+                    agg.setdefault(f"{m}.{k}", []).append(s[k] * s["anchors"])
+                agg.setdefault(f"{m}.anchors", []).append(s["anchors"])
+                curve = accuracy_curve(run.anchors[m], run)
+                acc = curves[m].setdefault(n, [[0.0, 0.0] for _ in curve])
+                for i, (_, _, a, cnt) in enumerate(curve):
+                    if cnt:
+                        acc[i][0] += a * cnt
+                        acc[i][1] += cnt
+            res["mot"] = mot_scores((tf, r["temporal"]) for tf, r in run.frames)
+            agg.setdefault("mota", []).append(res["mot"]["mota"])
+            agg.setdefault("idf1", []).append(res["mot"]["idf1"])
+            per_seed.append(res)
+        row: dict[str, Any] = {"people": n, "seeds": per_seed}
+        for m in METHODS:
+            pairs = sum(agg[f"{m}.anchors"])
+            for k in ("accuracy", "accuracy_after_10s"):
+                row[f"{m}_{k}"] = sum(agg[f"{m}.{k}"]) / pairs if pairs else math.nan
+        row["mota"] = sum(agg["mota"]) / len(agg["mota"])
+        row["idf1"] = sum(agg["idf1"]) / len(agg["idf1"])
+        rows.append(row)
+    curve_out = {
+        m: {n: [c[0] / c[1] if c[1] else math.nan for c in v] for n, v in by_n.items()}
+        for m, by_n in curves.items()
+    }
+    return {
+        "detector": args.detector,
+        "detector_note": "truth + noise, NOT a localizer" if args.detector == NOISY_TRUTH else "",
+        "preset": args.preset,
+        "seeds": list(args.seeds),
+        "seconds": args.seconds,
+        "rows": rows,
+        "curve_edges_s": [e if math.isfinite(e) else None for e in CURVE_EDGES_S],
+        "curve": curve_out,
+    }
+
+
+def _print(out: dict[str, Any]) -> None:
+    note = f" ({out['detector_note']})" if out["detector_note"] else ""
+    print(f"Table 3 — detector {out['detector']}{note}, {out['preset']}, seeds {out['seeds']}")
+    print("people | paper greedy | paper model | greedy | hungarian | temporal | temporal≥10s "
+          "| MOTA  | IDF1")  # fmt: skip
+    for r in out["rows"]:
+        pg, pm = PAPER_TABLE3.get(r["people"], (math.nan, math.nan))
+        print(
+            f"{r['people']:6d} | {pg:11.1f}% | {pm:10.1f}% | {100 * r['greedy_accuracy']:5.1f}% "
+            f"| {100 * r['hungarian_accuracy']:8.1f}% | {100 * r['temporal_accuracy']:7.1f}% "
+            f"| {100 * r['temporal_accuracy_after_10s']:11.1f}% | {r['mota']:.3f} "
+            f"| {r['idf1']:.3f}"
+        )
+
+
+def _plot(out: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    edges = [e if e is not None else 60.0 for e in out["curve_edges_s"]]
+    mids = [(a + b) / 2 for a, b in pairwise(edges)]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for m, style in (("greedy", ":"), ("hungarian", "--"), ("temporal", "-")):
+        for n, vals in sorted(out["curve"][m].items()):
+            ax.plot(mids, [100 * v for v in vals], style, marker="o", label=f"{m}, {n} people")
+    ax.set_xlabel("time since the device was first heard (s)")
+    ax.set_ylabel("correct assignment (%)")
+    ax.set_title(f"Device assignment vs observation time ({out['detector']})")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--people", type=int, nargs="+", default=[2, 4, 6, 8, 10, 12])
+    p.add_argument("--seeds", type=int, nargs="+", default=[1000, 1001])
+    p.add_argument("--seconds", type=float, default=40.0, help="scene length, s")
+    p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
+    p.add_argument("--detector", default="cascade", help=f"localizer name or {NOISY_TRUTH}")
+    p.add_argument("--calib-offset", type=int, default=50_000, help="calibration seed offset")
+    p.add_argument("--calib-seconds", type=float, default=120.0)
+    p.add_argument("--workdir", type=Path, default=None, help="keep recordings here")
+    p.add_argument("--allow-tuning-seeds", action="store_true")
+    p.add_argument("--plot", type=Path, default=None, help="write the accuracy-vs-time plot")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {str(k): _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_json_safe(x) for x in v]
+    return v
+
+
+def run(args: argparse.Namespace) -> int:
+    out = run_table3(args)
+    if args.json:
+        print(json.dumps(_json_safe(out)))
+    else:
+        _print(out)
+    if args.plot is not None:
+        _plot(out, args.plot)
+    return 0
+
+
+plugins.experiment(
+    plugins.Entry("table3", "device assignment vs crowd size (paper Table 3)", add_arguments, run)
+)

@@ -1,0 +1,80 @@
+"""Gated frame-to-frame optimal assignment of detections to tracks.
+
+For track i with predicted measurement ẑᵢ and innovation covariance Sᵢ, and detection zⱼ,
+
+    d²ᵢⱼ = (zⱼ − ẑᵢ)ᵀ Sᵢ⁻¹ (zⱼ − ẑᵢ)
+
+(the squared Mahalanobis distance). Pairs with d²ᵢⱼ > ``gate`` (a χ²₂ quantile) or with
+‖zⱼ − ẑᵢ‖ > ``max_distance`` are infeasible; the assignment minimising Σ d²ᵢⱼ over the
+feasible pairs is found by ``scipy.optimize.linear_sum_assignment``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from rgbw_service.errors import InputError
+from rgbw_service.track.base import Association, Track, Updater
+
+CHI2_2DOF_99 = 9.21
+"""99 % quantile of χ² with 2 degrees of freedom."""
+
+_INFEASIBLE = 1e9
+
+
+class GatedHungarianAssociator:
+    """Mahalanobis-gated optimal assignment.
+
+    Parameters
+    ----------
+    updater : gives each track's predicted measurement and innovation covariance
+    gate : χ²₂ threshold on d² (default the 99 % quantile)
+    max_distance : hard Euclidean gate, metres (a coasting track's covariance grows; this keeps
+        its gate from swallowing the crowd)
+    """
+
+    def __init__(
+        self, updater: Updater, *, gate: float = CHI2_2DOF_99, max_distance: float = 1.0
+    ) -> None:
+        if gate <= 0 or max_distance <= 0:
+            raise InputError(f"gate and max_distance must be positive, got {gate}, {max_distance}")
+        self.updater = updater
+        self.gate = float(gate)
+        self.max_distance = float(max_distance)
+
+    def distances(
+        self, tracks: list[Track], detections: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Squared Mahalanobis and Euclidean distances, each ndarray of shape (n_tracks, k)."""
+        n, k = len(tracks), len(detections)
+        if n == 0 or k == 0:
+            return np.zeros((n, k)), np.zeros((n, k))
+        zhat = np.empty((n, 2))
+        Sinv = np.empty((n, 2, 2))
+        for i, tr in enumerate(tracks):
+            zhat[i], S = self.updater.innovation(tr.state)
+            Sinv[i] = np.linalg.inv(S)
+        nu = detections[None, :, :] - zhat[:, None, :]  # (n, k, 2)
+        # d² = νᵀ S⁻¹ ν
+        d2 = np.einsum("nki,nij,nkj->nk", nu, Sinv, nu)
+        return d2, np.sqrt(np.einsum("nki,nki->nk", nu, nu))
+
+    def associate(self, tracks: list[Track], detections: np.ndarray) -> Association:
+        det = np.asarray(detections, dtype=float).reshape(-1, 2)
+        n, k = len(tracks), len(det)
+        d2, de = self.distances(tracks, det)
+        gated = (d2 <= self.gate) & (de <= self.max_distance)
+        pairs: list[tuple[int, int]] = []
+        if n and k and gated.any():
+            cost = np.where(gated, d2, _INFEASIBLE)
+            rows, cols = linear_sum_assignment(cost)
+            pairs = [(int(i), int(j)) for i, j in zip(rows, cols, strict=True) if gated[i, j]]
+        used_t = {i for i, _ in pairs}
+        used_d = {j for _, j in pairs}
+        return Association(
+            pairs=tuple(pairs),
+            unassigned_tracks=tuple(i for i in range(n) if i not in used_t),
+            unassigned_detections=tuple(j for j in range(k) if j not in used_d),
+            gated=gated,
+        )

@@ -1,0 +1,363 @@
+r"""Temporal identity association: a per-device posterior over track chains (beyond the paper).
+
+The paper assigns devices at each anchor point from one W-only position. Its corrected radii
+are biased in ways a single anchor cannot undo: per phone (transmit power, antenna gain, the
+carrier's body) and per antenna (a fitted correction regresses towards the mean radius). Here
+every ring observation of a device is scored under every track by how well the *dynamics* of
+its radii follow the track's distances to the antennas, evidence is accumulated over each
+tracklet's life and carried across tracklets along the segmenter's links, and the devices are
+assigned jointly with exclusivity.
+
+Ring response (per device, chain and antenna a)
+    With r̂ the ring's mid-radius (B_l + B_h)/2 and d the track's ground distance to the
+    antenna,
+
+    .. math:: \log \hat r_t = \theta_0 + \theta_1 (\log d_t - L) + e_t, \qquad
+              e_t \sim \mathcal N(0, \sigma_0^2 + (h_t / \hat r_t)^2)
+
+    where h = (B_h − B_l)/2 is the ring's half-width (its error bound, Eq. 5) and L the log of
+    the site's half diagonal. θ = (θ₀, θ₁) is unknown per (device, antenna): a Gaussian prior
+    N(μ_θ, Σ_θ), a random walk of θ₀ with variance q per second (slow shadowing), updated by a
+    Kalman filter along the chain. The score is the filter's predictive log-likelihood, i.e.
+    the marginal likelihood of the radii given the trajectory with θ integrated out:
+
+    .. math:: \log p(\hat r_t \mid \text{past}, d_t) = \sum_a \log\left[(1-\varepsilon)
+              \mathcal N(\log\hat r_{t,a}; h_{t,a}^\top m_a, h_{t,a}^\top P_a h_{t,a} + s^2)
+              + \varepsilon / W\right]
+
+    with an outlier floor ε / W (W = width of the log-radius range) for readings the noise
+    classifier let pass; the filter update is weighted by the inlier posterior.
+
+Evidence
+    Observation o of device i adds to the open tracklet of each confirmed track j
+
+    .. math:: \ell_{ij} = \gamma \left[\log p(o \mid j) - \log \tfrac1J \textstyle\sum_{j'}
+              p(o \mid j')\right]
+
+    (relative to "the carrier is one of the tracked people"), so 0 means "no evidence" and
+    chains of different ages compare; γ < 1 tempers time-correlated readings.
+    Scores decay as S ← S e^{−Δt/τ} so that a device recovers from an old mistake.
+
+Chains
+    A new tracklet k inherits, per device, the best predecessor (score and filter state):
+    S_{ik} = max_{p → k} (S_{ip} − c_{p→k}) with c = 0 for ``continue``, c_sw for ``switch``
+    and c_rb for ``rebirth`` links (the latter competing with a fresh start at 0).
+
+Assignment
+    P(j | i) ∝ (1 − π₀)/J · e^{S_ij} and P(∅ | i) ∝ π₀ (carrier not tracked). The joint answer
+    maximises Σ S_ij over assignments where a track takes at most two devices (the second pays
+    c₂: one person may carry two phones) and a device may stay unassigned at a reward of m₀;
+    ``linear_sum_assignment`` solves it exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from rgbw_service.errors import InputError
+from rgbw_service.radio.rings import Ring
+from rgbw_service.site.model import Site
+from rgbw_service.track.identity.base import DeviceAssignment, WObservation
+from rgbw_service.track.tracker import TrackState
+from rgbw_service.track.tracklets import TrackletEvents
+
+_BIG = 1e9
+_LOG2PI = float(np.log(2.0 * np.pi))
+
+
+def logsumexp(a: np.ndarray, axis: int | None = None, keepdims: bool = False) -> np.ndarray:
+    """log Σ exp(a) along ``axis``, stable (scipy's version costs ~0.1 ms a call)."""
+    a = np.asarray(a, dtype=float)
+    m = np.max(a, axis=axis, keepdims=True)
+    out: np.ndarray = np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True)) + m
+    if keepdims:
+        return out
+    return np.squeeze(out, axis=axis) if axis is not None else out.reshape(())
+
+
+@dataclass(frozen=True)
+class TemporalParams:
+    """Parameters of the temporal model (defaults chosen on the tuning seeds only, see
+    ``docs/tracking.md``).
+
+    Attributes
+    ----------
+    prior_offset_sd : sd of θ₀ around L (log radius at the half diagonal)
+    prior_slope, prior_slope_sd : mean and sd of θ₁ (1 for an unbiased radius)
+    offset_walk : q, variance growth of θ₀ per second
+    noise_sd : σ₀, log-radius noise beyond the ring's own half-width
+    outlier : ε, share of outlying readings
+    evidence_weight : γ
+    memory_s : τ, s
+    switch_penalty, rebirth_penalty, second_device_penalty : c_sw, c_rb, c₂ in nats
+    min_score : m₀, nats
+    null_prior : π₀
+    active_ms : a device not heard for this long is dropped from the assignment, ms
+    relink_ms : evidence on a tracklet that died is kept this long (for rebirth links), ms
+    """
+
+    prior_offset_sd: float = 0.25
+    prior_slope: float = 0.75
+    prior_slope_sd: float = 0.35
+    offset_walk: float = 0.002
+    noise_sd: float = 0.25
+    outlier: float = 0.05
+    evidence_weight: float = 0.5
+    memory_s: float = 20.0
+    switch_penalty: float = 2.0
+    rebirth_penalty: float = 1.0
+    second_device_penalty: float = 3.0
+    min_score: float = 0.0
+    null_prior: float = 0.1
+    active_ms: int = 5000
+    relink_ms: int = 30_000
+
+    def __post_init__(self) -> None:
+        positive = ("prior_offset_sd", "prior_slope_sd", "noise_sd", "evidence_weight", "memory_s")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise InputError(f"{name}: expected a positive value, got {getattr(self, name)}")
+        for name in ("outlier", "null_prior"):
+            if not 0 < getattr(self, name) < 1:
+                raise InputError(f"{name}: expected a value in (0, 1), got {getattr(self, name)}")
+
+
+@dataclass
+class ChainState:
+    """A device's evidence on one tracklet: ``score`` (nats), and the per-antenna filter of θ:
+    ``m`` of shape (n_antennas, 2), ``P`` of shape (n_antennas, 2, 2), last update ``t``."""
+
+    score: float
+    m: np.ndarray
+    P: np.ndarray
+    t: int
+
+    def copy(self, score: float) -> ChainState:
+        """A successor's state; the arrays are shared (they are replaced, never written)."""
+        return ChainState(score, self.m, self.P, self.t)
+
+
+class TemporalIdentity:
+    """Accumulates ring evidence per (device, tracklet) and assigns devices to tracks.
+
+    Parameters
+    ----------
+    antennas : antenna id → (x, y), metres
+    half_diagonal : L = log(half_diagonal), metres (the site's half diagonal)
+    params : model parameters
+
+    Call, per frame and in this order: :meth:`on_tracklets` with the tracker's events,
+    :meth:`observe` with the devices that have a new RSS sample, :meth:`assign`.
+    """
+
+    def __init__(
+        self,
+        antennas: dict[str, tuple[float, float]],
+        half_diagonal: float,
+        params: TemporalParams | None = None,
+    ) -> None:
+        if not antennas or half_diagonal <= 0:
+            raise InputError("antennas must not be empty and half_diagonal must be positive")
+        self.params = p = params or TemporalParams()
+        self._ant = {a: i for i, a in enumerate(sorted(antennas))}
+        self._axy = np.array([antennas[a] for a in sorted(antennas)], dtype=float)  # (A, 2)
+        self._L = float(np.log(half_diagonal))
+        n = len(self._ant)
+        self._m0 = np.tile([self._L, p.prior_slope], (n, 1))
+        self._P0 = np.tile(np.diag([p.prior_offset_sd**2, p.prior_slope_sd**2]), (n, 1, 1))
+        self._S: dict[str, dict[int, ChainState]] = {}  # device → tracklet → state
+        self._last: dict[str, int] = {}
+        self._first: dict[str, int] = {}
+        self._died: dict[int, int] = {}  # tracklet → UNIX ms it died
+        self._now = 0
+
+    @classmethod
+    def for_site(cls, site: Site, params: TemporalParams | None = None) -> TemporalIdentity:
+        g = site.ground
+        half = 0.5 * float(np.hypot(g.x_max - g.x_min, g.y_max - g.y_min))
+        return cls({a.id: (a.x, a.y) for a in site.antennas}, half, params)
+
+    def _fresh(self, t: int) -> ChainState:
+        return ChainState(0.0, self._m0.copy(), self._P0.copy(), t)
+
+    # -- chains ----------------------------------------------------------------------------------
+    def on_tracklets(self, events: TrackletEvents) -> None:
+        """Start the states of new tracklets from their predecessors (see *Chains*)."""
+        p = self.params
+        cost = {"continue": 0.0, "switch": p.switch_penalty, "rebirth": p.rebirth_penalty}
+        for dev, chains in self._S.items():
+            for tl in events.started:
+                best: ChainState | None = None
+                if not tl.links or tl.links[0].kind == "rebirth":
+                    best = self._fresh(self._last[dev])
+                for link in tl.links:
+                    prev = chains.get(link.tracklet)
+                    if prev is None:
+                        prev = self._fresh(self._last[dev])
+                    score = prev.score - cost[link.kind]
+                    if best is None or score > best.score:
+                        best = prev.copy(score)
+                chains[tl.id] = best if best is not None else self._fresh(self._last[dev])
+        # a tracklet cut at a sensitive moment is needed only by the successors just started;
+        # one that died is kept while a newcomer may still continue it (rebirth)
+        died = set(events.died)
+        cut = [k for k in events.ended if k not in died]
+        for k in died:
+            self._died[k] = self._now
+        horizon = self._now - self.params.relink_ms
+        cut += [k for k, t in self._died.items() if t < horizon]
+        for k in cut:
+            self._died.pop(k, None)
+        if cut:
+            self.forget_ids(cut)
+
+    def forget_ids(self, ids: Sequence[int]) -> None:
+        """Drop every device's state on the tracklets ``ids``."""
+        for chains in self._S.values():
+            for k in ids:
+                chains.pop(k, None)
+
+    # -- evidence -------------------------------------------------------------------------------
+    def observe(
+        self, t: int, observations: Sequence[WObservation], tracks: Sequence[TrackState]
+    ) -> None:
+        """Add the evidence of new W observations at frame time ``t`` (UNIX ms)."""
+        p = self.params
+        self._now = max(self._now, t)
+        batch: list[tuple[str, list[Ring]]] = []
+        for o in observations:
+            self._first.setdefault(o.device, t)
+            chains = self._S.setdefault(o.device, {})
+            last = self._last.get(o.device, t)
+            if t > last:
+                # S ← S e^{−Δt/τ}
+                f = float(np.exp(-(t - last) / 1000.0 / p.memory_s))
+                for c in chains.values():
+                    c.score *= f
+            self._last[o.device] = t
+            rings = [r for r in o.rings if r.antenna in self._ant]
+            if rings:
+                batch.append((o.device, rings))
+        if batch and tracks:
+            self._observe_batch(t, batch, tracks)
+
+    def _observe_batch(
+        self, t: int, batch: Sequence[tuple[str, Sequence[Ring]]], tracks: Sequence[TrackState]
+    ) -> None:
+        """The filter step of every (observation, track) pair at once (n obs × J tracks)."""
+        p = self.params
+        n, J, A = len(batch), len(tracks), len(self._ant)
+        y = np.zeros((n, A))
+        s2 = np.ones((n, A))
+        mask = np.zeros((n, A), dtype=bool)
+        for i, (_, rings) in enumerate(batch):
+            for r in rings:
+                a = self._ant[r.antenna]
+                mid = max(0.5 * (r.lo + r.hi), 0.1)
+                y[i, a] = np.log(mid)
+                s2[i, a] = p.noise_sd**2 + (0.5 * (r.hi - r.lo) / mid) ** 2
+                mask[i, a] = True
+        states: list[ChainState] = []
+        for dev, _ in batch:
+            chains = self._S[dev]
+            for tr in tracks:
+                c = chains.get(tr.tracklet)
+                if c is None:
+                    c = chains[tr.tracklet] = self._fresh(t)
+                states.append(c)
+        xy = np.array([tr.xy for tr in tracks])  # (J, 2)
+        d = np.maximum(np.linalg.norm(xy[:, None, :] - self._axy[None, :, :], axis=2), 0.3)
+        h1 = np.broadcast_to(np.log(d) - self._L, (n, J, A))  # h = (1, log d − L)
+        m = np.stack([c.m for c in states]).reshape(n, J, A, 2)
+        P = np.stack([c.P for c in states]).reshape(n, J, A, 2, 2)
+        dt = np.array([max(t - c.t, 0) / 1000.0 for c in states]).reshape(n, J, 1)
+        p00 = P[..., 0, 0] + p.offset_walk * dt
+        p01, p11 = P[..., 0, 1], P[..., 1, 1]
+        mu = m[..., 0] + h1 * m[..., 1]  # hᵀm
+        Ph0, Ph1 = p00 + p01 * h1, p01 + p11 * h1  # P h
+        S = Ph0 + h1 * Ph1 + s2[:, None, :]  # hᵀPh + s²
+        r = y[:, None, :] - mu
+        # log N(y; hᵀm, hᵀPh + s²)
+        log_n = -0.5 * (r**2 / S + np.log(S) + _LOG2PI)
+        log_out = np.log(p.outlier / 4.0)  # uniform over a log-radius range of width 4
+        log_in = np.log1p(-p.outlier) + log_n
+        ll_a = np.logaddexp(log_in, log_out)  # (n, J, A)
+        # inlier posterior, 0 on the antennas without a ring (no update there)
+        w = np.where(mask[:, None, :], np.exp(log_in - ll_a), 0.0)
+        # Kalman update weighted by the inlier posterior: m += w K r, P −= w K (P h)ᵀ
+        K0, K1 = Ph0 / S, Ph1 / S
+        m = m + np.stack([w * r * K0, w * r * K1], axis=-1)
+        P = np.stack(
+            [
+                np.stack([p00 - w * K0 * Ph0, p01 - w * K0 * Ph1], axis=-1),
+                np.stack([p01 - w * K1 * Ph0, p11 - w * K1 * Ph1], axis=-1),
+            ],
+            axis=-2,
+        )
+        ll = np.where(mask[:, None, :], ll_a, 0.0).sum(axis=2)  # (n, J)
+        # ℓ = γ [log p(o | j) − log mean_j' p(o | j')]
+        ell = p.evidence_weight * (ll - (logsumexp(ll, axis=1, keepdims=True) - np.log(J)))
+        m = m.reshape(n * J, A, 2)
+        P = P.reshape(n * J, A, 2, 2)
+        ell = ell.reshape(-1)
+        for k, c in enumerate(states):
+            c.m, c.P, c.t = m[k], P[k], t
+            c.score += float(ell[k])
+
+    # -- answers --------------------------------------------------------------------------------
+    def first_heard(self, device: str) -> int | None:
+        return self._first.get(device)
+
+    def active(self, t: int) -> list[str]:
+        """Devices heard within ``active_ms`` of ``t``, sorted."""
+        return sorted(d for d, last in self._last.items() if t - last <= self.params.active_ms)
+
+    def scores(self, devices: Sequence[str], tracks: Sequence[TrackState]) -> np.ndarray:
+        """S_ij: ndarray of shape (len(devices), len(tracks)), nats (0: no evidence)."""
+        M = np.zeros((len(devices), len(tracks)))
+        for i, d in enumerate(devices):
+            chains = self._S.get(d, {})
+            for j, tr in enumerate(tracks):
+                c = chains.get(tr.tracklet)
+                M[i, j] = 0.0 if c is None else c.score
+        return M
+
+    def _posterior(self, M: np.ndarray) -> np.ndarray:
+        p0 = self.params.null_prior
+        J = max(M.shape[1], 1)
+        logits = np.hstack([M + np.log((1 - p0) / J), np.full((M.shape[0], 1), np.log(p0))])
+        return np.asarray(np.exp(logits - logsumexp(logits, axis=1, keepdims=True)))
+
+    def posterior(self, device: str, tracks: Sequence[TrackState]) -> dict[int | None, float]:
+        """P(j | device) over the tracks' ids and None ("not tracked")."""
+        post = self._posterior(self.scores([device], tracks))[0]
+        out: dict[int | None, float] = {tr.track: float(post[j]) for j, tr in enumerate(tracks)}
+        out[None] = float(post[-1])
+        return out
+
+    def assign(self, t: int, tracks: Sequence[TrackState]) -> dict[str, DeviceAssignment]:
+        """The joint assignment of the active devices (see *Assignment*)."""
+        devices = self.active(t)
+        if not devices:
+            return {}
+        p = self.params
+        M = self.scores(devices, tracks)
+        D, J = M.shape
+        null = np.full((D, D), _BIG)
+        np.fill_diagonal(null, -p.min_score)
+        cost = np.hstack([-M, -M + p.second_device_penalty, null])
+        rows, cols = linear_sum_assignment(cost)
+        post = self._posterior(M)
+        out: dict[str, DeviceAssignment] = {}
+        for i, c in zip(rows, cols, strict=True):
+            dev = devices[int(i)]
+            if c < 2 * J:
+                j = int(c) % J
+                out[dev] = DeviceAssignment(tracks[j].track, float(post[i, j]))
+            else:
+                out[dev] = DeviceAssignment(None, float(post[i, J]))
+        return out

@@ -1,0 +1,116 @@
+"""Per-frame person records: position, track id, device, confidence and error radius.
+
+:class:`DeviceRelinker` is the re-identification by device: when a track is born and a device
+whose previous track died is assigned to it, the new track takes the old track's public id, so
+a person keeps one id across an occlusion or a walk out of view.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from rgbw_service.track.identity.base import DeviceAssignment
+from rgbw_service.track.tracker import TrackState
+
+
+@dataclass(frozen=True)
+class PersonRecord:
+    """One person at one frame.
+
+    Attributes
+    ----------
+    t : UNIX ms
+    x, y : position, metres
+    track : public track id (stable across re-identification by device)
+    device : the assigned device with the highest confidence, or None
+    devices : every device assigned to this person (a person may carry two)
+    confidence : track confidence in [0, 1] (share of recent frames with a detection)
+    device_confidence : posterior probability of ``device`` (0 without a device)
+    error_m : 95 % position error radius, metres
+    """
+
+    t: int
+    x: float
+    y: float
+    track: int
+    device: str | None
+    devices: tuple[str, ...]
+    confidence: float
+    device_confidence: float
+    error_m: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "t": self.t,
+            "x": round(self.x, 3),
+            "y": round(self.y, 3),
+            "track": self.track,
+            "device": self.device,
+            "devices": list(self.devices),
+            "confidence": round(self.confidence, 3),
+            "device_confidence": round(self.device_confidence, 3),
+            "error_m": round(self.error_m, 3),
+        }
+
+
+class DeviceRelinker:
+    """Maps tracker track ids to public ids, re-linking tracks through their devices.
+
+    Parameters
+    ----------
+    min_confidence : a device re-links a new track only with at least this posterior
+    """
+
+    def __init__(self, *, min_confidence: float = 0.8) -> None:
+        self.min_confidence = float(min_confidence)
+        self._public: dict[int, int] = {}  # tracker id → public id
+        self._device_owner: dict[str, int] = {}  # device → public id it was last seen with
+
+    def public(self, track: int) -> int:
+        return self._public.get(track, track)
+
+    def step(self, tracks: Sequence[TrackState], assigned: Mapping[str, DeviceAssignment]) -> None:
+        alive = {s.track for s in tracks}
+        taken = {self.public(tid) for tid in alive if tid in self._public}
+        for dev, a in sorted(assigned.items()):
+            if a.track is None or a.confidence < self.min_confidence:
+                continue
+            owner = self._device_owner.get(dev)
+            new = a.track not in self._public
+            if new and owner is not None and owner not in taken:
+                self._public[a.track] = owner
+                taken.add(owner)
+            elif new:
+                self._public[a.track] = a.track
+            self._device_owner[dev] = self.public(a.track)
+
+
+def person_records(
+    tracks: Sequence[TrackState],
+    assigned: Mapping[str, DeviceAssignment],
+    relinker: DeviceRelinker | None = None,
+) -> list[PersonRecord]:
+    """The records of one frame from the tracks and a device assignment."""
+    by_track: dict[int, list[tuple[float, str]]] = {}
+    for dev, a in assigned.items():
+        if a.track is not None:
+            by_track.setdefault(a.track, []).append((a.confidence, dev))
+    out = []
+    for s in tracks:
+        devs = sorted(by_track.get(s.track, []), key=lambda cd: (-cd[0], cd[1]))
+        out.append(
+            PersonRecord(
+                t=s.t,
+                x=float(s.xy[0]),
+                y=float(s.xy[1]),
+                track=relinker.public(s.track) if relinker is not None else s.track,
+                device=devs[0][1] if devs else None,
+                devices=tuple(d for _, d in devs),
+                confidence=s.confidence,
+                device_confidence=devs[0][0] if devs else 0.0,
+                error_m=s.error_m,
+            )
+        )
+    return out

@@ -1,0 +1,224 @@
+"""The identity pipeline: tracker + W + device assignment, online per frame and offline on a
+recording (what ``rgbw eval --task identity`` and ``rgbw experiment table3`` run).
+
+Anchor points
+    A device's anchor points are the frames at which a new RSS sample of it arrives (the first
+    frame whose window holds the sample). At such a frame every method assigns all the devices
+    it knows; the metric counts the (device, anchor) pairs of the devices with a new sample, so
+    each RSS sample is scored exactly once, and an unassigned device is a wrong pair.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from rgbw_service.errors import InputError
+from rgbw_service.evaluation.identity import AnchorAssignment
+from rgbw_service.recording.reader import Recording, TruthFrame
+from rgbw_service.site.model import Site
+from rgbw_service.stream.frames import FrameBundle
+from rgbw_service.track.identity.anchor import AnchorAssigner
+from rgbw_service.track.identity.base import DeviceAssignment, WObservation
+from rgbw_service.track.identity.temporal import TemporalIdentity, TemporalParams
+from rgbw_service.track.output import DeviceRelinker, PersonRecord, person_records
+from rgbw_service.track.tracker import Tracker, TrackState
+
+Method = Literal["greedy", "hungarian", "temporal"]
+METHODS: tuple[Method, ...] = ("greedy", "hungarian", "temporal")
+
+
+class WFrame(Protocol):
+    @property
+    def devices(self) -> Sequence[WObservation]: ...
+
+
+class WSource(Protocol):
+    """What turns a frame's RSS into W observations (``radio.pipeline.WPipeline``)."""
+
+    def process(self, frame: FrameBundle) -> WFrame: ...
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One frame of the identity pipeline.
+
+    Attributes
+    ----------
+    t : UNIX ms
+    tracks : the confirmed tracks
+    fresh : devices with a new RSS sample at this frame (the anchor's devices)
+    assigned : method → device → assignment
+    records : method → the per-person records
+    """
+
+    t: int
+    tracks: tuple[TrackState, ...]
+    fresh: tuple[str, ...]
+    assigned: Mapping[str, Mapping[str, DeviceAssignment]]
+    records: Mapping[str, list[PersonRecord]]
+
+
+class IdentityPipeline:
+    """Online: detections and a frame's RSS in, tracks with devices out.
+
+    Parameters
+    ----------
+    site : the site
+    w : the W source (a ``WPipeline`` built with the site's radio model)
+    methods : identity methods to run side by side on the same tracks
+    tracker : the tracker (default :class:`Tracker` with its default roles)
+    params : parameters of the ``temporal`` method
+    """
+
+    def __init__(
+        self,
+        site: Site,
+        w: WSource,
+        *,
+        methods: Sequence[Method] = ("temporal",),
+        tracker: Tracker | None = None,
+        params: TemporalParams | None = None,
+    ) -> None:
+        for m in methods:
+            if m not in METHODS:
+                raise InputError(f"method: expected one of {', '.join(METHODS)}, got {m!r}")
+        self.w = w
+        self.methods = tuple(methods)
+        self.tracker = tracker or Tracker()
+        self.temporal = TemporalIdentity.for_site(site, params)
+        self.anchor: dict[str, AnchorAssigner] = {
+            m: AnchorAssigner("greedy" if m == "greedy" else "hungarian")
+            for m in self.methods
+            if m != "temporal"
+        }
+        self.relinker = {m: DeviceRelinker() for m in self.methods}
+        self._last_sample: dict[str, int] = {}
+
+    def fresh_devices(self, frame: FrameBundle) -> tuple[str, ...]:
+        """Devices with an RSS sample newer than any seen before (sorted)."""
+        fresh = set()
+        for s in frame.rss:
+            if s.t > self._last_sample.get(s.device, -(2**62)):
+                fresh.add(s.device)
+        for s in frame.rss:
+            self._last_sample[s.device] = max(s.t, self._last_sample.get(s.device, s.t))
+        return tuple(sorted(fresh))
+
+    def step(self, frame: FrameBundle, detections: np.ndarray) -> FrameResult:
+        """Track, read W, assign devices; detections of shape (k, 2) in metres."""
+        tracks = self.tracker.update(frame.t, detections)
+        return self.assign(frame, tracks)
+
+    def assign(self, frame: FrameBundle, tracks: list[TrackState]) -> FrameResult:
+        """The identity part of :meth:`step`, for tracks already updated to ``frame.t``."""
+        fresh = self.fresh_devices(frame)
+        wf = self.w.process(frame)
+        obs = list(wf.devices)
+        assigned: dict[str, Mapping[str, DeviceAssignment]] = {}
+        if "temporal" in self.methods:
+            self.temporal.on_tracklets(self.tracker.events)
+            fresh_set = set(fresh)
+            self.temporal.observe(frame.t, [o for o in obs if o.device in fresh_set], tracks)
+            assigned["temporal"] = self.temporal.assign(frame.t, tracks)
+        for m, a in self.anchor.items():
+            assigned[m] = a.assign(obs, tracks)
+        records: dict[str, list[PersonRecord]] = {}
+        for m in self.methods:
+            self.relinker[m].step(tracks, assigned[m])
+            records[m] = person_records(tracks, assigned[m], self.relinker[m])
+        return FrameResult(frame.t, tuple(tracks), fresh, assigned, records)
+
+
+# -- offline evaluation ---------------------------------------------------------------------------
+def match_tracks(
+    tracks: Sequence[TrackState], truth: TruthFrame, *, max_distance: float = 1.0
+) -> dict[int, int]:
+    """Track id → truth person id by minimum-distance matching within ``max_distance`` m."""
+    if not tracks or len(truth.xy) == 0:
+        return {}
+    xy = np.array([s.xy for s in tracks])
+    d = np.linalg.norm(xy[:, None, :] - truth.xy[None, :, :], axis=2)
+    rows, cols = linear_sum_assignment(np.where(d <= max_distance, d, 1e9))
+    return {
+        tracks[int(i)].track: int(truth.person[int(j)])
+        for i, j in zip(rows, cols, strict=True)
+        if d[i, j] <= max_distance
+    }
+
+
+@dataclass
+class IdentityRun:
+    """An offline run: the anchors of every method and what the metrics need.
+
+    Attributes
+    ----------
+    anchors : method → the anchor assignments (device → person id via the track matching)
+    carrier : device → the person who carries it (from truth)
+    first_heard : device → UNIX ms of its first RSS sample
+    frames : per frame (t, truth, records by method) for the tracking metrics
+    """
+
+    anchors: dict[str, list[AnchorAssignment]] = field(default_factory=dict)
+    carrier: dict[str, int] = field(default_factory=dict)
+    first_heard: dict[str, int] = field(default_factory=dict)
+    frames: list[tuple[TruthFrame, Mapping[str, list[PersonRecord]]]] = field(default_factory=list)
+    ms_per_frame: float = 0.0
+
+
+def run_identity(
+    frames: Iterator[tuple[FrameBundle, TruthFrame]],
+    detect: Callable[[FrameBundle, TruthFrame], np.ndarray],
+    pipeline: IdentityPipeline,
+    *,
+    keep_frames: bool = True,
+) -> IdentityRun:
+    """Run ``pipeline`` over paired (frame, truth) and collect the anchors of every method.
+
+    ``detect(frame, truth)`` gives the detections (a localizer ignores ``truth``).
+    """
+    import time
+
+    run = IdentityRun(anchors={m: [] for m in pipeline.methods})
+    spent = 0.0
+    n = 0
+    for fb, tf in frames:
+        for p, d in zip(tf.person, tf.device, strict=True):
+            if d is not None:
+                run.carrier.setdefault(d, int(p))
+        det = detect(fb, tf)
+        t0 = time.perf_counter()
+        tracks = pipeline.tracker.update(fb.t, det)
+        spent += time.perf_counter() - t0
+        res = pipeline.assign(fb, tracks)
+        for d in res.fresh:
+            run.first_heard.setdefault(d, fb.t)
+        owner = match_tracks(res.tracks, tf)
+        for m in pipeline.methods:
+            a = res.assigned[m]
+            run.anchors[m].append(
+                AnchorAssignment(
+                    t=fb.t,
+                    devices=res.fresh,
+                    assigned={
+                        dev: (None if x.track is None else owner.get(x.track))
+                        for dev, x in a.items()
+                    },
+                )
+            )
+        if keep_frames:
+            run.frames.append((tf, res.records))
+        n += 1
+    run.ms_per_frame = 1000.0 * spent / max(n, 1)
+    return run
+
+
+def recording_frames(recording: Recording) -> Iterator[tuple[FrameBundle, TruthFrame]]:
+    """The recording's frames paired with truth (see ``evaluation.runner.paired_truth``)."""
+    from rgbw_service.evaluation.runner import iter_frames, paired_truth
+
+    return paired_truth(iter_frames(recording), recording)

@@ -1,0 +1,176 @@
+"""The online tracker: a loop that only calls its roles (see :mod:`.base`).
+
+Per frame at time t with detections Z of shape (k, 2):
+
+1. predict every track to t (predictor);
+2. associate tracks with Z (associator: gating + optimal assignment);
+3. update assigned tracks (updater), count misses of the others;
+4. confirm tentative tracks (initiator) and end tracks (deleter);
+5. start tentative tracks at the unassigned detections (initiator);
+6. cut tracklets at sensitive moments (segmenter).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rgbw_service.errors import InputError
+from rgbw_service.track.associator import GatedHungarianAssociator
+from rgbw_service.track.base import (
+    Associator,
+    Deleter,
+    Initiator,
+    Predictor,
+    Track,
+    TrackStatus,
+    Updater,
+)
+from rgbw_service.track.deleter import CoastingDeleter
+from rgbw_service.track.initiator import MOfNInitiator
+from rgbw_service.track.predictor import ConstantVelocityPredictor
+from rgbw_service.track.tracklets import TrackletEvents, TrackletSegmenter
+from rgbw_service.track.updater import PositionUpdater
+
+CHI2_2DOF_95 = 5.991
+"""95 % quantile of χ² with 2 degrees of freedom (the error radius' coverage)."""
+
+
+@dataclass(frozen=True)
+class TrackState:
+    """A confirmed track at one frame, as the tracker reports it.
+
+    Attributes
+    ----------
+    t : UNIX ms
+    track : track id
+    tracklet : id of its current tracklet
+    xy : position, ndarray of shape (2,), metres
+    velocity : ndarray of shape (2,), m/s
+    cov : position covariance, ndarray of shape (2, 2), m²
+    detected : whether a detection was assigned at this frame (else the track coasts)
+    confidence : a score in [0, 1] that the track follows a real, visible person: the
+        exponentially weighted share of recent frames with a detection
+    error_m : radius of the 95 % position ellipse's circumscribed circle,
+        √(χ²₂,₀.₉₅ · λ_max(cov)), metres
+    """
+
+    t: int
+    track: int
+    tracklet: int
+    xy: np.ndarray
+    velocity: np.ndarray
+    cov: np.ndarray
+    detected: bool
+    confidence: float
+    error_m: float
+
+
+class Tracker:
+    """Online multi-person tracker on ground-plane detections.
+
+    Parameters
+    ----------
+    predictor, updater, associator, initiator, deleter : the roles (defaults: constant
+        velocity Kalman, position update, gated Hungarian, 3-hit confirmation, 1.5 s coasting)
+    segmenter : the tracklet segmenter (default :class:`TrackletSegmenter`)
+    quality_decay : weight of the past in the confidence's running mean, in [0, 1)
+    """
+
+    def __init__(
+        self,
+        *,
+        predictor: Predictor | None = None,
+        updater: Updater | None = None,
+        associator: Associator | None = None,
+        initiator: Initiator | None = None,
+        deleter: Deleter | None = None,
+        segmenter: TrackletSegmenter | None = None,
+        quality_decay: float = 0.9,
+    ) -> None:
+        if not 0.0 <= quality_decay < 1.0:
+            raise InputError(f"quality_decay: expected a value in [0, 1), got {quality_decay}")
+        self.predictor: Predictor = predictor or ConstantVelocityPredictor()
+        self.updater: Updater = updater or PositionUpdater()
+        self.associator: Associator = associator or GatedHungarianAssociator(self.updater)
+        self.initiator: Initiator = initiator or MOfNInitiator()
+        self.deleter: Deleter = deleter or CoastingDeleter()
+        self.segmenter = segmenter or TrackletSegmenter()
+        self.quality_decay = float(quality_decay)
+        self.tracks: list[Track] = []
+        self.events = TrackletEvents()
+        self._t: int | None = None
+        self._next_id = 0
+
+    def update(self, t: int, detections: np.ndarray) -> list[TrackState]:
+        """Advance to frame time ``t`` (UNIX ms) with this frame's detections.
+
+        Parameters
+        ----------
+        t : frame time, UNIX ms, not before the previous call's
+        detections : ndarray of shape (k, 2), metres (k may be 0)
+
+        Returns the confirmed tracks at ``t``; :attr:`events` holds the tracklets started and
+        ended at this frame.
+        """
+        det = np.asarray(detections, dtype=float)
+        if det.size == 0:
+            det = det.reshape(0, 2)
+        if det.ndim != 2 or det.shape[1] != 2 or not np.all(np.isfinite(det)):
+            raise InputError(
+                f"detections: expected a finite ndarray of shape (k, 2) in metres, got shape "
+                f"{det.shape}; pass np.zeros((0, 2)) for a frame without detections"
+            )
+        if self._t is not None and t < self._t:
+            raise InputError(f"t={t} is before the previous frame's t={self._t} (time order)")
+        self._t = t
+        for tr in self.tracks:
+            tr.state = self.predictor.predict(tr.state, t)
+        assoc = self.associator.associate(self.tracks, det)
+        hit = set()
+        a = self.quality_decay
+        for i, j in assoc.pairs:
+            tr = self.tracks[i]
+            tr.state = self.updater.update(tr.state, det[j])
+            tr.hits += 1
+            tr.consecutive_misses = 0
+            tr.last_hit = t
+            tr.quality = a * tr.quality + (1 - a)
+            hit.add(i)
+        for i in assoc.unassigned_tracks:
+            tr = self.tracks[i]
+            tr.misses += 1
+            tr.consecutive_misses += 1
+            tr.quality = a * tr.quality
+        for tr in self.tracks:
+            if not tr.confirmed and self.initiator.confirm(tr):
+                tr.status = TrackStatus.CONFIRMED
+        deleted = [tr.id for tr in self.tracks if self.deleter.delete(tr, t)]
+        self.events = self.segmenter.step(t, self.tracks, assoc, deleted)
+        gone = set(deleted)
+        hit_ids = {self.tracks[i].id for i in hit}
+        self.tracks = [tr for tr in self.tracks if tr.id not in gone]
+        unassigned = det[list(assoc.unassigned_detections)]
+        for state in self.initiator.initiate(t, unassigned):
+            self.tracks.append(Track(id=self._next_id, state=state, last_hit=t, born=t))
+            self._next_id += 1
+        for tr in self.tracks:
+            tl = self.segmenter.current(tr.id)
+            tr.tracklet = -1 if tl is None else tl
+        return [self._report(tr, tr.id in hit_ids) for tr in self.tracks if tr.confirmed]
+
+    def _report(self, tr: Track, detected: bool) -> TrackState:
+        cov = tr.state.cov[:2, :2].copy()
+        lam = float(np.linalg.eigvalsh(cov)[-1])
+        return TrackState(
+            t=tr.state.t,
+            track=tr.id,
+            tracklet=tr.tracklet,
+            xy=tr.state.mean[:2].copy(),
+            velocity=tr.state.mean[2:].copy(),
+            cov=cov,
+            detected=detected,
+            confidence=float(tr.quality),
+            error_m=float(np.sqrt(CHI2_2DOF_95 * max(lam, 0.0))),
+        )

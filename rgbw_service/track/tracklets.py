@@ -1,0 +1,195 @@
+"""Tracklet segmentation at "sensitive" moments (paper §5).
+
+A *tracklet* is a stretch of one track during which its detections were never ambiguous. Two
+confirmed tracks are *in conflict* at a frame when one detection lies inside both their gates,
+or one track's gate holds two or more detections (the paper's "≥ 2 candidate targets"); the
+conflict graph's connected components are the frame's ambiguity groups. A track's tracklet
+ends, and a new one starts, whenever its group changes (an ambiguity begins, changes or ends).
+Track births and deaths start and end tracklets too.
+
+Each new tracklet carries *links* to the tracklets it may continue:
+
+- ``continue``: the same track's previous tracklet (the tracker's own choice);
+- ``switch``: the previous tracklets of the other tracks in its old or new group (the tracker
+  may have swapped identities inside the ambiguity);
+- ``rebirth``: for a newly confirmed track, tracklets that ended in the last ``relink_ms``
+  (a person leaving and re-entering, or lost in an occlusion).
+
+Tracks are then chains of tracklets; the identity model (:mod:`.identity.temporal`) chooses, per
+device, the best chain through these links.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from rgbw_service.errors import InputError
+from rgbw_service.track.base import Association, Track
+
+LinkKind = Literal["continue", "switch", "rebirth"]
+
+
+@dataclass(frozen=True)
+class Link:
+    """A possible predecessor ``tracklet`` of a new tracklet and the kind of the step."""
+
+    tracklet: int
+    kind: LinkKind
+
+
+@dataclass
+class Tracklet:
+    """A high-confidence piece of one track.
+
+    Attributes
+    ----------
+    id : unique id, increasing
+    track : the track it belongs to
+    start, end : UNIX ms of its first and last frame (``end`` is None while it is open)
+    links : possible predecessors
+    """
+
+    id: int
+    track: int
+    start: int
+    links: tuple[Link, ...] = ()
+    end: int | None = None
+
+
+@dataclass(frozen=True)
+class TrackletEvents:
+    """What changed at one frame: tracklets ``started``, the ids of those ``ended`` (cut or
+    died) and of those that ``died`` (their track ended)."""
+
+    started: tuple[Tracklet, ...] = ()
+    ended: tuple[int, ...] = ()
+    died: tuple[int, ...] = ()
+
+
+def conflict_groups(track_ids: list[int], gated: np.ndarray) -> dict[int, frozenset[int]]:
+    """Ambiguity group of every track (a singleton for an unambiguous track).
+
+    Parameters
+    ----------
+    track_ids : the ids of the gated matrix's rows
+    gated : bool ndarray of shape (n_tracks, n_detections)
+    """
+    n = len(track_ids)
+    if gated.shape[0] != n:
+        raise InputError(f"gated: expected {n} rows, got {gated.shape[0]}")
+    if n == 0:
+        return {}
+    g = np.asarray(gated, dtype=bool)
+    # tracks i, l conflict when they share a detection: union-find over shared columns
+    labels = list(range(n))
+
+    def root(i: int) -> int:
+        while labels[i] != i:
+            labels[i] = labels[labels[i]]
+            i = labels[i]
+        return i
+
+    for col in np.nonzero(g.sum(axis=0) >= 2)[0]:
+        rows = np.nonzero(g[:, col])[0]
+        r0 = root(int(rows[0]))
+        for r in rows[1:]:
+            labels[root(int(r))] = r0
+    labels = [root(i) for i in range(n)]
+    crowded = g.sum(axis=1) >= 2
+    groups: dict[int, frozenset[int]] = {}
+    members: dict[int, list[int]] = {}
+    for i, lab in enumerate(labels):
+        members.setdefault(int(lab), []).append(track_ids[i])
+    for i, lab in enumerate(labels):
+        m = members[int(lab)]
+        if len(m) == 1 and crowded[i]:
+            # ≥ 2 candidates but no other track: still a sensitive moment (a newcomer may be
+            # the one the track follows), marked by a group of itself and a sentinel
+            groups[track_ids[i]] = frozenset((track_ids[i], -1))
+        else:
+            groups[track_ids[i]] = frozenset(m)
+    return groups
+
+
+@dataclass
+class TrackletSegmenter:
+    """Cuts confirmed tracks into tracklets and links them.
+
+    Parameters
+    ----------
+    relink_ms : a newly confirmed track may continue a tracklet that ended this recently, ms
+    """
+
+    relink_ms: int = 30_000
+    _next: int = 0
+    _open: dict[int, Tracklet] = field(default_factory=dict)  # track id → open tracklet
+    _group: dict[int, frozenset[int]] = field(default_factory=dict)
+    _ended: list[Tracklet] = field(default_factory=list)
+
+    def _new(self, track: int, t: int, links: Iterable[Link]) -> Tracklet:
+        tl = Tracklet(id=self._next, track=track, start=t, links=tuple(links))
+        self._next += 1
+        self._open[track] = tl
+        return tl
+
+    def relinkable(self) -> set[int]:
+        """Ids of the ended tracklets a new track may still continue."""
+        return {e.id for e in self._ended}
+
+    def current(self, track: int) -> int | None:
+        """Id of the open tracklet of ``track`` (None for a tentative or unknown track)."""
+        tl = self._open.get(track)
+        return None if tl is None else tl.id
+
+    def step(
+        self, t: int, tracks: list[Track], association: Association, deleted: Iterable[int]
+    ) -> TrackletEvents:
+        """Update the tracklets after the tracker's frame at ``t``.
+
+        Parameters
+        ----------
+        tracks : the tracks the association was computed for (same order as its rows)
+        association : that frame's association
+        deleted : ids of the tracks the deleter ended at this frame
+        """
+        ended: list[int] = []
+        died: list[int] = []
+        for tid in deleted:
+            tl = self._open.pop(tid, None)
+            self._group.pop(tid, None)
+            if tl is not None:
+                tl.end = t
+                self._ended.append(tl)
+                ended.append(tl.id)
+                died.append(tl.id)
+        self._ended = [e for e in self._ended if e.end is not None and t - e.end <= self.relink_ms]
+        dead = set(deleted)
+        rows = [i for i, tr in enumerate(tracks) if tr.confirmed and tr.id not in dead]
+        ids = [tracks[i].id for i in rows]
+        gated = np.asarray(association.gated, dtype=bool)[rows]
+        groups = conflict_groups(ids, gated)
+        previous = {tid: tl.id for tid, tl in self._open.items()}
+        started: list[Tracklet] = []
+        for tid in ids:
+            new_group = groups[tid]
+            if tid not in self._open:  # newly confirmed
+                links = [Link(e.id, "rebirth") for e in self._ended]
+                started.append(self._new(tid, t, links))
+                self._group[tid] = new_group
+                continue
+            old_group = self._group.get(tid, frozenset((tid,)))
+            if new_group == old_group:
+                continue
+            others = (old_group | new_group) - {tid, -1}
+            links = [Link(previous[tid], "continue")]
+            links += [Link(previous[o], "switch") for o in sorted(others) if o in previous]
+            old = self._open[tid]
+            old.end = t
+            ended.append(old.id)
+            started.append(self._new(tid, t, links))
+            self._group[tid] = new_group
+        return TrackletEvents(started=tuple(started), ended=tuple(ended), died=tuple(died))

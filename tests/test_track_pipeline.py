@@ -1,0 +1,92 @@
+"""The identity pipeline end to end on a small simulated recording, and ``rgbw eval``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rgbw_service.cli import eval as eval_cli
+from rgbw_service.radio.model import fit_model
+from rgbw_service.radio.modelfile import save_model
+from rgbw_service.radio.samples import labelled_samples
+from rgbw_service.recording.reader import Recording
+from rgbw_service.sim import SimConfig, simulate
+from rgbw_service.track.evaluate import accuracy_curve, identity_summary, run_recording
+from rgbw_service.track.metrics import mot_scores
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("trackscene")
+    cal = simulate(
+        SimConfig.model_validate({"calibration": True, "seed": 7, "seconds": 40}), root / "cal"
+    )
+    rec = Recording(cal)
+    model = root / "model.json"
+    save_model(fit_model(rec.site, labelled_samples(rec)), model)
+    scene = simulate(SimConfig.model_validate({"people": 3, "seed": 8, "seconds": 14}), root / "s")
+    return scene, model
+
+
+def test_run_recording_scores_every_method(scene: tuple[Path, Path]) -> None:
+    rec_dir, model = scene
+    run = run_recording(Recording(rec_dir), model=model, detector="noisy-truth")
+    for m in ("greedy", "hungarian", "temporal"):
+        s = identity_summary(run, m)
+        assert s["devices"] == 3
+        assert s["anchors"] > 50
+        assert 0.0 <= s["accuracy"] <= 1.0
+        curve = accuracy_curve(run.anchors[m], run)
+        assert sum(c[3] for c in curve) == s["anchors"]
+    # every anchor lists only devices with a new sample: each sample is scored once
+    assert all(len(set(a.devices)) == len(a.devices) for a in run.anchors["temporal"])
+    mot = mot_scores((tf, r["temporal"]) for tf, r in run.frames)
+    assert mot["mota"] > 0.5 and mot["idf1"] > 0.5
+    records = [r for _, rs in run.frames for r in rs["temporal"]]
+    assert all(np.isfinite(r.error_m) and r.error_m > 0 for r in records)
+    assert any(r.device is not None for r in records)
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser()
+    eval_cli.register(p.add_subparsers())
+    return p.parse_args(["eval", *argv])
+
+
+def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    rec_dir, model = scene
+    args = _parse(
+        [
+            str(rec_dir),
+            "--task",
+            "identity",
+            "--method",
+            "hungarian",
+            "--model",
+            str(model),
+            "--detector",
+            "noisy-truth",
+            "--json",
+        ]
+    )
+    assert eval_cli.run(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"method", "devices", "anchors", "accuracy", "accuracy_after_10s"}
+    assert out["method"] == "hungarian"
+
+
+def test_eval_identity_rejects_unknown_method(scene: tuple[Path, Path]) -> None:
+    from rgbw_service.errors import InputError
+
+    rec_dir, model = scene
+    args = _parse([str(rec_dir), "--task", "identity", "--method", "best", "--model", str(model)])
+    with pytest.raises(InputError, match="--method"):
+        eval_cli.run(args)
+
+
+def test_eval_defaults_to_localization() -> None:
+    assert _parse(["x", "--method", "m"]).task == "localization"

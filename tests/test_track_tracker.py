@@ -1,0 +1,127 @@
+"""The tracker loop and its roles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from track_fakes import FPS, Walkers, noisy_detections
+
+from rgbw_service.errors import InputError
+from rgbw_service.track import Tracker
+from rgbw_service.track.associator import GatedHungarianAssociator
+from rgbw_service.track.base import GaussianState, Track
+from rgbw_service.track.predictor import ConstantVelocityPredictor
+from rgbw_service.track.tracklets import conflict_groups
+from rgbw_service.track.updater import PositionUpdater
+
+
+def _t(k: int) -> int:
+    return round(k * 1000 / FPS)
+
+
+def test_predict_moves_with_velocity_and_grows_covariance() -> None:
+    s = GaussianState(0, np.array([1.0, 2.0, 1.0, -0.5]), np.eye(4) * 0.01)
+    out = ConstantVelocityPredictor().predict(s, 1000)
+    np.testing.assert_allclose(out.mean, [2.0, 1.5, 1.0, -0.5])
+    assert np.trace(out.cov) > np.trace(s.cov)
+
+
+def test_update_pulls_towards_detection() -> None:
+    s = GaussianState(0, np.zeros(4), np.eye(4))
+    out = PositionUpdater(r=0.1).update(s, np.array([1.0, 0.0]))
+    assert 0.9 < out.mean[0] < 1.0
+    assert out.cov[0, 0] < 0.02
+
+
+def test_associator_gates_far_detections() -> None:
+    up = PositionUpdater()
+    tracks = [Track(0, GaussianState(0, np.zeros(4), np.eye(4) * 0.01))]
+    a = GatedHungarianAssociator(up).associate(tracks, np.array([[0.1, 0.0], [3.0, 3.0]]))
+    assert a.pairs == ((0, 0),)
+    assert a.unassigned_detections == (1,)
+
+
+@pytest.mark.parametrize(
+    ("detections", "message"),
+    [(np.zeros((3, 3)), "shape"), (np.array([[np.nan, 0.0]]), "finite")],
+)
+def test_bad_detections_are_rejected(detections: np.ndarray, message: str) -> None:
+    with pytest.raises(InputError, match=message):
+        Tracker().update(0, detections)
+
+
+def test_time_must_not_go_back() -> None:
+    tr = Tracker()
+    tr.update(100, np.zeros((0, 2)))
+    with pytest.raises(InputError, match="before"):
+        tr.update(50, np.zeros((0, 2)))
+
+
+def test_tracks_crowd_with_few_switches() -> None:
+    """Golden quality guard: 8 walkers, noisy detections with misses and false alarms."""
+    w = Walkers(8, seed=3)
+    rng = np.random.default_rng(3)
+    tr = Tracker()
+    owner: dict[int, list[int]] = {}
+    for k in range(300):
+        xy = w.step()
+        states = tr.update(_t(k), noisy_detections(xy, rng))
+        if k > 15:
+            assert len(states) >= 6
+        for s in states:
+            d = np.linalg.norm(xy - s.xy, axis=1)
+            owner.setdefault(s.track, []).append(int(d.argmin()))
+    # purity: share of track-frames on the track's majority person
+    major = sum(np.bincount(v).max() for v in owner.values())
+    total = sum(len(v) for v in owner.values())
+    assert major / total >= 0.8
+
+
+def test_error_radius_grows_while_coasting() -> None:
+    tr = Tracker()
+    for k in range(10):
+        s = tr.update(_t(k), np.array([[1.0 + k / FPS, 1.0]]))
+    before = s[0].error_m
+    after = tr.update(_t(12), np.zeros((0, 2)))
+    assert after[0].error_m > before
+    assert not after[0].detected
+    assert after[0].confidence < s[0].confidence
+
+
+def test_conflict_groups() -> None:
+    gated = np.array([[1, 1, 0], [0, 1, 0], [0, 0, 1]], dtype=bool)
+    g = conflict_groups([10, 11, 12], gated)
+    assert g[10] == g[11] == frozenset({10, 11})
+    assert g[12] == frozenset({12})
+
+
+def test_tracklets_split_at_crossing_and_link() -> None:
+    """Two people crossing: an ambiguity cuts both tracks with switch links to each other."""
+    tr = Tracker()
+    started = []
+    for k in range(60):
+        x = k / FPS
+        det = np.array([[1.0 + x, 1.0 + x], [1.0 + x, 5.0 - x]])
+        tr.update(_t(k), det)
+        started += list(tr.events.started)
+    kinds = {link.kind for tl in started for link in tl.links}
+    assert "switch" in kinds
+    assert "continue" in kinds
+
+
+def test_person_leaving_and_reentering_gets_a_rebirth_link() -> None:
+    tr = Tracker()
+    k = 0
+    for _ in range(20):
+        tr.update(_t(k), np.array([[2.0, 2.0]]))
+        k += 1
+    for _ in range(40):  # gone (beyond the coasting time)
+        tr.update(_t(k), np.zeros((0, 2)))
+        k += 1
+    assert tr.update(_t(k), np.zeros((0, 2))) == []
+    reborn = []
+    for _ in range(5):
+        tr.update(_t(k), np.array([[2.5, 2.0]]))
+        reborn += list(tr.events.started)
+        k += 1
+    assert reborn and reborn[0].links and reborn[0].links[0].kind == "rebirth"
