@@ -1,16 +1,18 @@
 """Engines: what the compute thread runs on each synchronised frame.
 
 - :class:`LocalizerEngine` — localization only: people without tracks or devices.
-- The tracking engine (localizer → tracker → identity) is in :mod:`rgbw_service.track`'s
-  online pipeline and plugs in through the same :class:`~rgbw_service.serve.service.Engine`
-  protocol.
+- :class:`TrackingEngine` — localizer → tracker → device identity (the product): people with
+  track ids and device ids.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from rgbw_service.methods.base import Localizer
+from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import FrameBundle
 from rgbw_service.wire.codec import PersonOut
 
@@ -36,4 +38,65 @@ class LocalizerEngine:
         return [
             PersonOut(x=float(x), y=float(y), confidence=self.confidence, error_m=self.error_m)
             for x, y in det
+        ]
+
+
+class SharedW:
+    """A W source that computes each frame's W once, whoever asks first (the localizer or the
+    identity pipeline): both then see the same rings, and the noise detector's temporal state
+    advances once per frame."""
+
+    def __init__(self, w: Any) -> None:
+        self.w = w
+        self._t: int | None = None
+        self._last: Any = None
+
+    def process(self, frame: FrameBundle) -> Any:
+        if self._t != frame.t:
+            self._last = self.w.process(frame)
+            self._t = frame.t
+        return self._last
+
+    @property
+    def last(self) -> Any:
+        """The last frame's W (None before the first frame)."""
+        return self._last
+
+
+class TrackingEngine:
+    """Localizer → tracker → device identity: people with track ids and devices.
+
+    Parameters
+    ----------
+    site : the site
+    localizer : the localization method (detections per frame)
+    w : the W source shared with the localizer (a :class:`SharedW` around a ``WPipeline``)
+    method : the identity method, ``"temporal"`` (ours, default), ``"hungarian"`` or
+        ``"greedy"``
+    """
+
+    def __init__(
+        self, site: Site, localizer: Localizer, w: SharedW, *, method: str = "temporal"
+    ) -> None:
+        from rgbw_service.track.pipeline import IdentityPipeline
+
+        self.localizer = localizer
+        self.w = w
+        self.method = method
+        self.pipeline = IdentityPipeline(site, w, methods=(method,))  # type: ignore[arg-type]
+
+    def process(self, frame: FrameBundle) -> list[PersonOut]:
+        det = np.asarray(self.localizer.localize(frame), dtype=float).reshape(-1, 2)
+        res = self.pipeline.step(frame, det)
+        return [
+            PersonOut(
+                x=r.x,
+                y=r.y,
+                track=r.track,
+                device=r.device,
+                confidence=r.confidence,
+                error_m=r.error_m,
+                device_confidence=r.device_confidence if r.device is not None else None,
+            )
+            for r in res.records[self.method]
         ]

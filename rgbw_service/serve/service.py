@@ -28,6 +28,7 @@ import numpy as np
 
 from rgbw_service.errors import PayloadError
 from rgbw_service.serve.latest import LatestSlot
+from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
 from rgbw_service.stream.fuser import DEFAULT_WAIT_MS, Fuser
@@ -60,6 +61,7 @@ class Service:
     window_ms, wait_ms : the fuser's RSS window and bounded wait
     clock_ms : wall clock in UNIX ms (injectable for tests)
     on_output : called by the compute thread after each published frame (tests, demo view)
+    selfcal : live self-calibration fed with every processed frame (None: off)
     """
 
     def __init__(
@@ -73,6 +75,7 @@ class Service:
         wait_ms: int = DEFAULT_WAIT_MS,
         clock_ms: Callable[[], int] = wall_ms,
         on_output: Callable[[FrameBundle, list[PersonOut], int], None] | None = None,
+        selfcal: SelfCalibration | None = None,
     ) -> None:
         self.site = site
         self.camera = site.camera(camera)
@@ -80,6 +83,7 @@ class Service:
         self.publisher = publisher
         self.clock_ms = clock_ms
         self.on_output = on_output
+        self.selfcal = selfcal
         self.fuser = Fuser(window_ms=window_ms, wait_ms=wait_ms, camera=self.camera.id)
         self.slot: LatestSlot[FrameBundle] = LatestSlot()
         self.inbox: queue.SimpleQueue[tuple[str, bytes, int]] = queue.SimpleQueue()
@@ -186,6 +190,9 @@ class Service:
             log.exception("engine failed on frame t=%d: %s", frame.t, exc)
             return True
         self.publish(frame, people)
+        if self.selfcal is not None:
+            self.selfcal.observe(frame, people)
+            self.selfcal.maybe_refit()
         return True
 
     def publish(self, frame: FrameBundle, people: list[PersonOut]) -> None:
@@ -233,6 +240,8 @@ class Service:
             except RuntimeError:
                 continue
         counts["frames_skipped"] = self.slot.skipped
+        if self.selfcal is not None:
+            counts.update(self.selfcal.snapshot())
         out: dict[str, Any] = {"counters": counts, "health": "ok"}
         if lat.size:
             p50, p99 = np.percentile(lat, [50, 99])

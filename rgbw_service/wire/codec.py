@@ -227,8 +227,9 @@ class PersonOut:
     """One located person in an occupancy or identity payload.
 
     ``x``, ``y`` in metres; ``track`` the track id (None before one is given); ``device`` the
-    assigned device id (None when none is); ``confidence`` in [0, 1]; ``error_m`` an error
-    radius in metres.
+    assigned device id (None when none is); ``confidence`` in [0, 1], how sure rgbw is that a
+    person is there; ``error_m`` an error radius in metres; ``device_confidence`` in [0, 1],
+    the posterior probability of ``device`` (None without a device).
     """
 
     x: float
@@ -237,9 +238,10 @@ class PersonOut:
     device: str | None = None
     confidence: float = 0.0
     error_m: float = 1.0
+    device_confidence: float | None = None
 
     def as_map(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "x": float(self.x),
             "y": float(self.y),
             "track": None if self.track is None else int(self.track),
@@ -247,6 +249,9 @@ class PersonOut:
             "confidence": float(min(max(self.confidence, 0.0), 1.0)),
             "error_m": float(self.error_m),
         }
+        if self.device_confidence is not None:
+            out["device_confidence"] = float(min(max(self.device_confidence, 0.0), 1.0))
+        return out
 
 
 def occupancy_payload(t: int, published: int, people: Iterable[PersonOut]) -> dict[str, Any]:
@@ -260,7 +265,7 @@ def identity_payload(t: int, published: int, person: PersonOut) -> dict[str, Any
     if person.device is None:
         raise PayloadError("device: an identity payload needs an assigned device")
     m = person.as_map()
-    return {
+    out = {
         "t": int(t),
         "published": int(published),
         "device": m["device"],
@@ -270,6 +275,9 @@ def identity_payload(t: int, published: int, person: PersonOut) -> dict[str, Any
         "confidence": m["confidence"],
         "error_m": m["error_m"],
     }
+    if "device_confidence" in m:
+        out["device_confidence"] = m["device_confidence"]
+    return out
 
 
 def _person(p: Any, where: str) -> PersonOut:
@@ -278,6 +286,7 @@ def _person(p: Any, where: str) -> PersonOut:
     try:
         track = p.get("track")
         device = p.get("device")
+        dc = p.get("device_confidence")
         return PersonOut(
             x=float(p["x"]),
             y=float(p["y"]),
@@ -285,6 +294,7 @@ def _person(p: Any, where: str) -> PersonOut:
             device=None if device is None else str(device),
             confidence=float(p.get("confidence", 0.0)),
             error_m=float(p.get("error_m", float("nan"))),
+            device_confidence=None if dc is None else float(dc),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise PayloadError(f"{where}: {exc}") from None

@@ -1,0 +1,87 @@
+"""Live self-calibration: what is collected, when a refit starts, and the swap."""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import numpy as np
+
+from rgbw_service.radio.samples import LabelledSamples
+from rgbw_service.serve.selfcal import SelfCalibration
+from rgbw_service.site.default import default_site
+from rgbw_service.site.model import Site
+from rgbw_service.stream.frames import FrameBundle
+from rgbw_service.wire.codec import PersonOut, RssSample
+
+MASK = np.zeros((120, 160), dtype=bool)
+
+
+def _frame(t: int, devices: list[str], ages: tuple[int, ...] = (50,)) -> FrameBundle:
+    rss = tuple(
+        RssSample(t - a, d, {"A1": -60.0, "A2": -70.0, "A9": -50.0}) for d in devices for a in ages
+    )
+    return FrameBundle(t=t, camera="cam0", mask=MASK, rss=tuple(sorted(rss, key=lambda s: s.t)))
+
+
+def test_only_single_person_single_device_moments_are_labelled() -> None:
+    sc = SelfCalibration(default_site(), lambda m: None)
+    one = [PersonOut(2.0, 3.0)]
+    two = [PersonOut(2.0, 3.0), PersonOut(5.0, 5.0)]
+    assert sc.observe(_frame(1000, ["d1"]), two) == 0
+    assert sc.observe(_frame(1000, ["d1", "d2"]), one) == 0
+    assert sc.observe(_frame(1000, ["d1"], ages=(50, 900)), one) == 1  # 900 ms: too old
+    assert sc.observe(_frame(1066, ["d1"], ages=(116,)), one) == 0  # the same sample again
+    assert sc.collector.counters["reading: unknown antenna"] == 1  # A9 checked at the boundary
+    got = sc.collector.samples()
+    assert len(got) == 1 and np.allclose(got.xy, [[2.0, 3.0]])
+
+
+def test_refit_when_ready_and_the_model_is_handed_over() -> None:
+    models: list[Any] = []
+    fitted = threading.Event()
+    calls: list[int] = []
+
+    def fake_fit(site: Site, samples: LabelledSamples) -> str:
+        calls.append(len(samples))
+        fitted.set()
+        return f"model-{len(samples)}"
+
+    now = [0.0]
+    sc = SelfCalibration(
+        default_site(),
+        models.append,
+        min_samples=20,
+        min_cells=4,
+        refit_every_s=60,
+        fit=fake_fit,
+        clock=lambda: now[0],
+    )
+    t = 10_000
+    for i in range(10):  # 10 samples in one cell: not ready
+        t += 200
+        sc.observe(_frame(t, ["d1"]), [PersonOut(1.5, 1.5)])
+    assert not sc.ready and not sc.maybe_refit()
+    for i in range(20):  # spread over 4+ cells
+        t += 200
+        sc.observe(_frame(t, ["d1"]), [PersonOut(1.5 + (i % 5), 1.5 + (i % 3))])
+    assert sc.ready and sc.maybe_refit()
+    sc.join(5)
+    assert models == ["model-30"] and calls == [30]
+    assert not sc.maybe_refit()  # too soon
+    now[0] = 61.0
+    assert sc.maybe_refit()
+    sc.join(5)
+    assert sc.snapshot()["selfcal:refits"] == 2
+
+
+def test_a_failed_refit_keeps_the_model() -> None:
+    def broken(site: Site, samples: LabelledSamples) -> None:
+        raise ValueError("singular")
+
+    models: list[Any] = []
+    sc = SelfCalibration(default_site(), models.append, min_samples=1, min_cells=1, fit=broken)
+    sc.observe(_frame(1000, ["d1"]), [PersonOut(1.0, 1.0)])
+    assert sc.maybe_refit()
+    sc.join(5)
+    assert models == [] and sc.counters["refit_errors"] == 1
