@@ -9,7 +9,7 @@ from pydantic import ValidationError
 
 from rgbw_service.cli.progress import Progress
 from rgbw_service.errors import InputError
-from rgbw_service.sim import SimConfig, simulate
+from rgbw_service.sim import SimConfig, render_video, simulate
 
 
 def register(subparsers: Any) -> None:
@@ -37,6 +37,30 @@ def register(subparsers: Any) -> None:
         help="the labelled-data session instead: one person with a phone walking the whole area",
     )
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="recording directory")
+    p.add_argument(
+        "--video",
+        metavar="FILE",
+        default=None,
+        help="also render the camera's RGB video of the scene to FILE (MJPG, use .avi)",
+    )
+    p.add_argument(
+        "--video-scale",
+        type=int,
+        default=4,
+        metavar="N",
+        help="video resolution / mask resolution (default 4: 640×480 for 160×120 masks)",
+    )
+    p.add_argument(
+        "--video-lead-in",
+        type=int,
+        default=30,
+        metavar="N",
+        help=(
+            "empty-room frames before the recording's first frame, for the camera agent's "
+            "learning period (default 30 = rgbw camera's --learning-frames; video frame i "
+            "shows recording frame i − N)"
+        ),
+    )
     p.set_defaults(func=run)
 
 
@@ -64,7 +88,24 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
 
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
+    if args.video is not None:  # check the video's flags before the long work
+        if args.video_scale < 1:
+            raise InputError(f"--video-scale: expected a positive integer, got {args.video_scale}")
+        if args.video_lead_in < 0:
+            raise InputError(
+                f"--video-lead-in: expected a number of frames ≥ 0, got {args.video_lead_in}"
+            )
     with Progress(config.n_frames, "simulate") as progress:
         out = simulate(config, args.output, progress=progress)
     print(f"wrote {out} ({config.n_frames} frames, {config.seconds:g} s, preset {config.preset})")
+    if args.video is not None:
+        lead = args.video_lead_in
+        with Progress(lead + config.n_frames, "video") as progress:
+            video = render_video(
+                config, args.video, scale=args.video_scale, lead_in=lead, progress=progress
+            )
+        print(
+            f"wrote {video} ({lead} empty frames, then the recording's {config.n_frames}; "
+            f"{args.video_scale}× the mask size)"
+        )
     return 0

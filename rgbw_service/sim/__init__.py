@@ -13,6 +13,13 @@ from rgbw_service.sim.config import (
 )
 from rgbw_service.sim.scene import META, META_SCHEMA, SimItem, clean_masks, generate, simulate
 from rgbw_service.sim.stats import Fig2Stats, fig2_statistics
+from rgbw_service.sim.video import (
+    VideoFrame,
+    VideoParams,
+    render_video,
+    video_frames,
+    write_video,
+)
 
 __all__ = [
     "EPOCH_MS",
@@ -24,8 +31,13 @@ __all__ = [
     "RadioParams",
     "SimConfig",
     "SimItem",
+    "VideoFrame",
+    "VideoParams",
     "clean_masks",
     "fig2_statistics",
     "generate",
+    "render_video",
     "simulate",
+    "video_frames",
+    "write_video",
 ]

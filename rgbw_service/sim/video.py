@@ -1,0 +1,615 @@
+"""The RGB video of a simulated scene, to test the camera agent without a camera.
+
+A room seen from the site's camera — a tiled floor and two painted walls with a door, a
+whiteboard and a poster, ray-cast through the camera's ``P`` — with the simulated people drawn
+in it as coloured, shaded body shapes: the very 3-D parts (``sim/body.py``) the clean
+silhouettes are rasterised from, in the same poses as :func:`rgbw_service.sim.clean_masks`, so
+the true silhouette of a video frame is exactly ``clean_masks``' frame at mask resolution.
+Each person has their own clothes (top, trousers, sleeves, skin and hair colours). Lighting is
+not clean: soft shadows at the feet (in the direction of the recording's shadows), a slow
+global brightness drift with frame-to-frame flicker, vignetting, lens blur, sensor noise (read
+noise plus shot noise that grows with the brightness) and, in a file, MJPG compression.
+
+The output resolution is ``scale`` times the mask size (default 4: 640 × 480 for the default
+site's 160 × 120 masks) and the camera matrix at that resolution is ``diag(s, s, 1) · P``, so
+mask pixel (u, v) covers output pixels [s·u, s·u + s) × [s·v, s·v + s).
+
+**Timing.** Video frame ``i`` shows recording frame ``k = i − lead_in`` at capture time
+``EPOCH_MS + round(k · 1000 / fps)``; the ``lead_in`` first frames (k < 0, before the
+recording's first frame) show the empty room, for a background model's learning period. A
+camera agent with ``learning_frames = lead_in`` therefore publishes its j-th mask for recording
+frame j.
+
+Every random draw comes from the seed's stream 6 (``SeedSequence(seed, spawn_key=(6, …))``),
+which the recording's six streams (0–5) never use: rendering a video changes nothing in the
+recording, and the same config gives the same frames (and the same file bytes).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from rgbw_service.errors import InputError
+from rgbw_service.sim.body import (
+    N_PARTS,
+    N_RING_POINTS,
+    N_RINGS,
+    BodyShape,
+    body_points,
+    render_points,
+)
+from rgbw_service.sim.config import EPOCH_MS, SimConfig
+from rgbw_service.sim.crowd import CrowdState
+from rgbw_service.sim.scene import ProgressLike, _Scene, resolve_site
+from rgbw_service.site.camera import camera_center, normalized_P, project
+from rgbw_service.site.model import Camera, Site
+
+_STREAM = 6  # the seed's child stream of the video (the recording uses children 0–5)
+_SHIFT = 3  # fixed-point bits of cv2's sub-pixel polygon coordinates
+_MIN_DEPTH = 0.2  # as body.render_points: a person this close to the lens is not drawn
+_SUPER = 4  # supersampling of the people's edges
+_TILE_M = 0.5
+_WALL_X = 9.6  # the room's far walls, beyond the world's border (ground + 1 m)
+_WALL_Y = 9.6
+
+
+class VideoParams(BaseModel):
+    """How the video looks: lighting, sensor and compression.
+
+    Parameters
+    ----------
+    read_noise : sensor read noise, standard deviation in grey levels (0–255)
+    shot_noise : shot-noise gain: the noise variance grows by this much per grey level, so a
+        pixel of brightness I has noise sd ``sqrt(read_noise² + shot_noise · I)``
+    drift : amplitude of the slow global brightness drift (share of the brightness)
+    drift_period_s : period of the drift's sinusoidal part, seconds
+    wander : standard deviation of its random part (an AR(1) process with a 2 s time constant)
+    flicker : standard deviation of the independent frame-to-frame gain jitter
+    shadow : darkening at the centre of a person's shadow, share of the floor's brightness
+    blur_px : lens blur, Gaussian sigma in output pixels
+    jpeg_quality : MJPG quality of the written file, 1–100
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    read_noise: float = Field(2.0, ge=0.0, le=30.0)
+    shot_noise: float = Field(0.06, ge=0.0, le=2.0)
+    drift: float = Field(0.04, ge=0.0, le=0.3)
+    drift_period_s: float = Field(11.0, gt=0.0, le=3600.0)
+    wander: float = Field(0.01, ge=0.0, le=0.2)
+    flicker: float = Field(0.006, ge=0.0, le=0.1)
+    shadow: float = Field(0.35, ge=0.0, le=0.9)
+    blur_px: float = Field(0.7, ge=0.0, le=5.0)
+    jpeg_quality: int = Field(90, ge=1, le=100)
+
+
+@dataclass(frozen=True)
+class VideoFrame:
+    """One rendered frame.
+
+    Attributes
+    ----------
+    index : the video frame's index (0 is the first lead-in frame, if any)
+    frame : the recording frame shown (``index − lead_in``); negative in the lead-in
+    t : capture time, UNIX ms: ``EPOCH_MS + round(frame · 1000 / fps)``
+    image : ndarray of shape (scale · H, scale · W, 3), uint8, BGR (OpenCV's order)
+    silhouette : ndarray of shape (H, W), bool: the true silhouettes at mask resolution,
+        ``clean_masks``' frame (all False in the lead-in)
+    coverage : ndarray of shape (H, W), float32 in [0, 1]: the share of each mask pixel the
+        drawn bodies cover. ``clean_masks`` marks every pixel a body's outline touches, so
+        ``silhouette`` is about half a pixel fatter on every side than ``coverage >= 0.5``
+        (``docs/simulator.md``, "RGB video")
+    """
+
+    index: int
+    frame: int
+    t: int
+    image: np.ndarray
+    silhouette: np.ndarray
+    coverage: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Outfit:
+    skin: np.ndarray  # BGR, floats 0–255
+    hair: np.ndarray
+    top: np.ndarray
+    bottom: np.ndarray
+    sleeves: np.ndarray
+
+
+def _hsv(h: float, s: float, v: float) -> np.ndarray:
+    """BGR floats of an HSV colour (h in [0, 1), s and v in [0, 1])."""
+    px = np.array([[[round(h * 180) % 180, round(s * 255), round(v * 255)]]], np.uint8)
+    return np.asarray(cv2.cvtColor(px, cv2.COLOR_HSV2BGR)[0, 0], dtype=np.float32)
+
+
+_SKIN = np.array(
+    [[189, 207, 241], [150, 180, 224], [120, 160, 198], [80, 120, 160], [50, 80, 110]],
+    np.float32,
+)
+_HAIR = np.array([[20, 20, 25], [30, 45, 70], [40, 70, 110], [90, 150, 190], [150, 150, 150]])
+_TROUSERS = np.array(
+    [[110, 70, 40], [80, 50, 30], [30, 30, 30], [70, 70, 70], [110, 150, 170], [40, 60, 50]],
+    np.float32,
+)
+
+
+def _draw_outfit(config: SimConfig, person: int) -> _Outfit:
+    """The clothes of person ``person`` (the same whenever they appear; keyed by id)."""
+    rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(_STREAM, 1, person)))
+    skin = _SKIN[rng.integers(len(_SKIN))] * rng.uniform(0.92, 1.08)
+    hair = _HAIR[rng.integers(len(_HAIR))].astype(np.float32)
+    top = _hsv(rng.random(), rng.uniform(0.1, 0.85), rng.uniform(0.2, 0.95))
+    if rng.random() < 0.5:
+        bottom = _TROUSERS[rng.integers(len(_TROUSERS))] * rng.uniform(0.85, 1.15)
+    else:
+        bottom = _hsv(rng.random(), rng.uniform(0.1, 0.7), rng.uniform(0.15, 0.8))
+    sleeves = top if rng.random() < 0.6 else skin
+    return _Outfit(
+        skin=np.clip(skin, 0, 255).astype(np.float32),
+        hair=hair,
+        top=top,
+        bottom=np.clip(bottom, 0, 255).astype(np.float32),
+        sleeves=sleeves,
+    )
+
+
+def scaled_camera(camera: Camera, scale: int) -> Camera:
+    """The camera at ``scale`` times its mask resolution: ``P`` becomes ``diag(s, s, 1) · P``."""
+    if not isinstance(scale, int) or scale < 1:
+        raise InputError(f"scale: expected a positive integer, got {scale!r}")
+    if max(camera.width, camera.height) * scale > 4096:
+        raise InputError(
+            f"scale: {scale} × the mask size {camera.width}×{camera.height} exceeds 4096 pixels"
+        )
+    S = np.diag([float(scale), float(scale), 1.0])
+    return Camera(
+        id=camera.id,
+        width=camera.width * scale,
+        height=camera.height * scale,
+        P=(S @ camera.matrix).tolist(),
+    )
+
+
+# -- the room ---------------------------------------------------------------------------------
+def _room(camera: Camera, rng: np.random.Generator, *, supersample: int = 2) -> np.ndarray:
+    """The empty room as the camera sees it, float32 ndarray of shape (H, W, 3), BGR 0–255.
+
+    Every pixel's ray (``supersample``² rays per pixel, averaged) hits the floor ``z = 0`` or
+    one of the far walls ``x = 9.6`` and ``y = 9.6``.
+    """
+    ss = supersample
+    W, H = camera.width * ss, camera.height * ss
+    Pn = normalized_P(np.diag([float(ss), float(ss), 1.0]) @ camera.matrix)
+    C = camera_center(Pn)
+    Minv = np.linalg.inv(Pn[:, :3])
+    u, v = np.arange(W) + 0.5, np.arange(H) + 0.5
+    # ray directions, (H, W) each: d = M⁻¹ (u, v, 1)
+    d = [Minv[c, 0] * u[None, :] + Minv[c, 1] * v[:, None] + Minv[c, 2] for c in range(3)]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_floor = np.where(d[2] < -1e-9, -C[2] / d[2], np.inf)
+        t_wx = np.where(d[0] > 1e-9, (_WALL_X - C[0]) / d[0], np.inf)
+        t_wy = np.where(d[1] > 1e-9, (_WALL_Y - C[1]) / d[1], np.inf)
+    t = np.minimum(np.minimum(t_floor, t_wx), t_wy)
+    t = np.where(np.isfinite(t), t, 1e3)
+    hit = np.stack([C[c] + t * d[c] for c in range(3)], axis=-1)
+    img = np.empty((H, W, 3), np.float32)
+
+    # floor: 0.5 m vinyl tiles, two tones in a checkerboard, each tile a little different,
+    # dark grout lines, brighter under the ceiling lamp at the room's centre
+    floor = (t == t_floor) & np.isfinite(t_floor)
+    x, y = hit[floor, 0], hit[floor, 1]
+    ix = np.floor(x / _TILE_M).astype(np.int64)
+    iy = np.floor(y / _TILE_M).astype(np.int64)
+    tile_var = rng.normal(1.0, 0.035, (64, 64))
+    even = ((ix + iy) % 2 == 0)[:, None]
+    base = np.where(even, [150.0, 158.0, 165.0], [128.0, 138.0, 148.0])
+    fx, fy = x / _TILE_M - ix, y / _TILE_M - iy
+    grout = np.minimum(np.minimum(fx, 1 - fx), np.minimum(fy, 1 - fy)) < 0.02
+    lamp = 0.78 + 0.28 * np.exp(-((x - 4.0) ** 2 + (y - 4.0) ** 2) / 40.0)
+    gain = tile_var[ix % 64, iy % 64] * lamp * np.where(grout, 0.62, 1.0)
+    img[floor] = base * gain[:, None]
+
+    # walls: off-white paint, a dark skirting board, a door, a whiteboard, a poster
+    for wall_t, k, shade in ((t_wx, 1, 0.93), (t_wy, 0, 0.82)):
+        m = (t == wall_t) & ~floor
+        along, z = hit[m, k], hit[m, 2]
+        col = np.array([196.0, 204.0, 212.0]) * shade * (1.0 - 0.05 * z / 3.0)[:, None]
+        col[z < 0.1] = [60.0, 62.0, 66.0]
+        if k == 1:
+            door = (along > 2.2) & (along < 3.2) & (z < 2.1)
+            col[door] = [45.0, 80.0, 120.0]
+            jamb = door & ((along < 2.27) | (along > 3.13) | (z > 2.03))
+            col[jamb] = [35.0, 55.0, 80.0]
+            poster = (along > 5.2) & (along < 6.1) & (z > 1.1) & (z < 2.0)
+            col[poster] = [60.0, 110.0, 190.0]
+            col[poster & (z > 1.55)] = [150.0, 90.0, 40.0]
+        else:
+            board = (along > 3.0) & (along < 5.6) & (z > 0.9) & (z < 2.0)
+            col[board] = [238.0, 240.0, 240.0]
+            edge = board & ((along < 3.04) | (along > 5.56) | (z < 0.94) | (z > 1.96))
+            col[edge] = [120.0, 120.0, 125.0]
+        img[m] = col
+    img = np.asarray(
+        cv2.resize(img, (camera.width, camera.height), interpolation=cv2.INTER_AREA), np.float32
+    )
+    # low-frequency stains and fine grain, fixed in time
+    h, w = camera.height, camera.width
+    stains = rng.normal(1.0, 0.03, (max(h // 24, 2), max(w // 24, 2), 1)).astype(np.float32)
+    img *= cv2.resize(stains, (w, h), interpolation=cv2.INTER_CUBIC)[..., None]
+    img += rng.normal(0.0, 2.0, img.shape).astype(np.float32)
+    # vignetting
+    vv, uu = np.mgrid[0:h, 0:w]
+    r2 = ((uu - w / 2) ** 2 + (vv - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+    img *= (1.0 - 0.22 * r2).astype(np.float32)[..., None]
+    return np.asarray(np.clip(img, 0.0, 255.0), dtype=np.float32)
+
+
+# -- people -----------------------------------------------------------------------------------
+def _unit_noise(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Zero-mean, unit-variance noise of ``shape``, float32: the sum of four uniform bytes
+    (Irwin–Hall, nearly Gaussian, bounded at ±3.5 σ), twice as fast as ``standard_normal``."""
+    n = math.prod(shape)
+    b = np.frombuffer(rng.bytes(4 * n), np.uint8).reshape(4, n)
+    acc = b[0].astype(np.int16)
+    for row in b[1:]:
+        acc += row
+    # mean 4 · 127.5, variance 4 · (256² − 1) / 12
+    out = (acc.astype(np.float32) - np.float32(510.0)) * np.float32(1.0 / math.sqrt(21845.0))
+    return np.asarray(out.reshape(shape))
+
+
+def _shadow_light(config: SimConfig, site: Site, camera: Camera) -> np.ndarray:
+    """Unit (2,) ground direction the shadows point to: the recording's degradation draws it
+    first from its camera's stream (``ForegroundDegrader``), so the video's shadows fall the
+    same way as the recorded masks' shadows."""
+    ci = [c.id for c in site.cameras].index(camera.id)
+    s_cams = np.random.SeedSequence(config.seed).spawn(6)[5]
+    rng = np.random.default_rng(s_cams.spawn(len(site.cameras))[ci])
+    a = rng.uniform(-np.pi, np.pi)
+    return np.array([math.cos(a), math.sin(a)])
+
+
+def _coverage(poly: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Share of each pixel a convex polygon covers, float32 ndarray of ``shape`` (h, w).
+
+    ``poly`` (k, 2) in pixel coordinates (pixel (u, v) covers [u, u+1) × [v, v+1)). cv2's
+    polygon fill marks every pixel the outline touches (about half a pixel too fat on every
+    side, with or without ``LINE_AA``), so the polygon is filled at :data:`_SUPER` times the
+    resolution and area-averaged: the excess shrinks to 1/(2·_SUPER) pixel.
+    """
+    h, w = shape
+    fine = np.zeros((h * _SUPER, w * _SUPER), np.uint8)
+    fixed = np.round((poly * _SUPER - 0.5) * (1 << _SHIFT)).astype(np.int32)
+    cv2.fillConvexPoly(fine, fixed, 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    return np.asarray(
+        cv2.resize(fine.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA), np.float32
+    )
+
+
+def _draw_part(
+    img: np.ndarray,
+    union: np.ndarray,
+    hull: np.ndarray,
+    axis: tuple[np.ndarray, np.ndarray],
+    colour: np.ndarray,
+    light: float,
+    v_top: float,
+    v_span: float,
+    hair: tuple[np.ndarray, float] | None = None,
+) -> None:
+    """Blend one shaded convex part into ``img`` (H, W, 3) float32 and its coverage into
+    ``union`` (H, W) float32 (pixel-wise maximum), in place.
+
+    ``hull`` is the part's projected convex hull, ndarray of shape (k, 2); ``axis`` two image
+    points on its long axis. Shading is Lambertian on a cylinder around the axis lit from the
+    side at angle ``light`` (radians), plus a little less light towards the feet; ``hair``
+    ``(colour, v)`` paints the rows above ``v``.
+    """
+    H, W = img.shape[:2]
+    u0 = max(math.floor(float(hull[:, 0].min())) - 1, 0)
+    u1 = min(math.ceil(float(hull[:, 0].max())) + 1, W)
+    v0 = max(math.floor(float(hull[:, 1].min())) - 1, 0)
+    v1 = min(math.ceil(float(hull[:, 1].max())) + 1, H)
+    if u1 <= u0 or v1 <= v0:
+        return
+    alpha = _coverage(hull - [u0, v0], (v1 - v0, u1 - u0))
+    np.maximum(union[v0:v1, u0:u1], alpha, out=union[v0:v1, u0:u1])
+    alpha = alpha[..., None]
+    uu, vv = np.meshgrid(np.arange(u0, u1) + 0.5, np.arange(v0, v1) + 0.5)
+    p0, p1 = axis
+    a = p1 - p0
+    n = float(np.hypot(a[0], a[1]))
+    a = np.array([0.0, 1.0]) if n < 1e-6 else a / n
+    # signed distance across the axis, as a share of the part's half-width
+    d = a[0] * (vv - p0[1]) - a[1] * (uu - p0[0])
+    half = float(np.abs(a[0] * (hull[:, 1] - p0[1]) - a[1] * (hull[:, 0] - p0[0])).max())
+    theta = np.arcsin(np.clip(d / max(half, 0.5), -1.0, 1.0))
+    shade = 0.55 + 0.5 * np.maximum(np.cos(theta - light), 0.0)
+    shade *= 1.0 - 0.15 * np.clip((vv - v_top) / max(v_span, 1.0), 0.0, 1.0)
+    patch = colour[None, None, :] * shade[..., None].astype(np.float32)
+    if hair is not None:
+        hair_col, v_hair = hair
+        above = vv < v_hair
+        patch[above] = hair_col * shade[above][:, None]
+    region = img[v0:v1, u0:u1]
+    region += alpha * (patch - region)
+
+
+class _Renderer:
+    """Draws frames of one camera: the room, then shadows, people, light and noise."""
+
+    def __init__(
+        self, config: SimConfig, site: Site, camera: Camera, scale: int, params: VideoParams
+    ) -> None:
+        self.config = config
+        self.camera = camera
+        self.hi = scaled_camera(camera, scale)
+        self.scale = scale
+        self.p = params
+        root = np.random.SeedSequence(config.seed, spawn_key=(_STREAM,))
+        s_room, _, s_frames, s_light = root.spawn(4)
+        self.room = _room(self.hi, np.random.default_rng(s_room))
+        self.rng = np.random.default_rng(s_frames)
+        light_rng = np.random.default_rng(s_light)
+        self.side_light = float(light_rng.uniform(-0.8, 0.8))
+        self.drift_phase = float(light_rng.uniform(0.0, 2.0 * np.pi))
+        self.shadow_dir = _shadow_light(config, site, camera)
+        self.shadow_len = config.foreground.shadow_length
+        self._wander = 0.0
+        self._outfits: dict[int, _Outfit] = {}
+
+    def _outfit(self, person: int) -> _Outfit:
+        if person not in self._outfits:
+            self._outfits[person] = _draw_outfit(self.config, person)
+        return self._outfits[person]
+
+    def _gain(self, frame: int) -> float:
+        """Global brightness of the next frame (call once per frame, in order)."""
+        p = self.p
+        dt = 1.0 / self.config.fps
+        rho = math.exp(-dt / 2.0)
+        self._wander = rho * self._wander + math.sqrt(1 - rho * rho) * p.wander * float(
+            self.rng.standard_normal()
+        )
+        t = frame * dt
+        slow = p.drift * math.sin(2.0 * math.pi * t / p.drift_period_s + self.drift_phase)
+        return 1.0 + slow + self._wander + p.flicker * float(self.rng.standard_normal())
+
+    def _shadows(self, img: np.ndarray, state: CrowdState, shapes: list[BodyShape]) -> None:
+        """Darken the floor around and behind each person's feet, softly, in place.
+
+        The shadows are drawn and blurred at mask resolution (they are soft) and scaled up.
+        """
+        if self.p.shadow <= 0.0 or len(shapes) == 0:
+            return
+        cam = self.camera
+        layer = np.zeros((cam.height, cam.width), np.uint8)
+        ang = np.linspace(0.0, 2.0 * np.pi, 20, endpoint=False)
+        c, s = np.cos(ang), np.sin(ang)
+        d = self.shadow_dir
+        nrm = np.array([-d[1], d[0]])
+        lim = 4.0 * max(cam.width, cam.height)
+        for xy, r, shape in zip(state.xy, state.radius, shapes, strict=True):
+            L = self.shadow_len * shape.height
+            centre = xy + (L / 2.0) * d
+            a, b = L / 2.0 + float(r) * 0.6, float(r) + 0.05
+            ground = centre[None, :] + (a * c)[:, None] * d[None, :] + (b * s)[:, None] * nrm
+            uv, depth = project(cam.matrix, np.column_stack([ground, np.zeros(len(ground))]))
+            if np.any(depth <= _MIN_DEPTH):
+                continue
+            q = np.clip(uv, -lim, lim).astype(np.float32)
+            fixed = np.round((cv2.convexHull(q) - 0.5) * (1 << _SHIFT)).astype(np.int32)
+            cv2.fillConvexPoly(layer, fixed, 255, lineType=cv2.LINE_AA, shift=_SHIFT)
+        soft = cv2.GaussianBlur(layer.astype(np.float32) / 255.0, (0, 0), 1.5)
+        big = cv2.resize(soft, (self.hi.width, self.hi.height), interpolation=cv2.INTER_LINEAR)
+        img *= (1.0 - self.p.shadow * big)[..., None]
+
+    def _people(
+        self, img: np.ndarray, union: np.ndarray, state: CrowdState, points: np.ndarray
+    ) -> None:
+        """Draw everyone far to near, each part far to near, in place (``union``: the
+        coverage of everyone's parts, (H, W) float32)."""
+        cam = self.hi
+        n = points.shape[0]
+        uv, depth = project(cam.matrix, points.reshape(-1, 3))
+        uv = uv.reshape(n, N_PARTS, -1, 2)
+        depth = depth.reshape(n, N_PARTS, -1)
+        rings = points.reshape(n, N_PARTS, N_RINGS, N_RING_POINTS, 3).mean(axis=3)
+        ruv, _ = project(cam.matrix, rings.reshape(-1, 3))
+        ruv = ruv.reshape(n, N_PARTS, N_RINGS, 2)
+        _, feet_depth = project(cam.matrix, np.column_stack([state.xy, np.zeros(n)]))
+        lim = 4.0 * max(cam.width, cam.height)
+        for i in np.argsort(-feet_depth, kind="stable"):
+            if not np.all(depth[i] > _MIN_DEPTH):
+                continue
+            q_all = uv[i].reshape(-1, 2)
+            if (
+                q_all[:, 0].max() < 0
+                or q_all[:, 0].min() >= cam.width
+                or q_all[:, 1].max() < 0
+                or q_all[:, 1].min() >= cam.height
+            ):
+                continue
+            look = self._outfit(int(state.ids[i]))
+            colours = [look.skin, look.top, look.bottom, look.bottom, look.sleeves, look.sleeves]
+            v_top = float(q_all[:, 1].min())
+            v_span = float(q_all[:, 1].max()) - v_top
+            # the hair line: a bit above the head's centre ring
+            head = ruv[i, 0]
+            v_hair = float(head[1, 1] + 0.2 * (head[2, 1] - head[1, 1]))
+            for j in np.argsort(-depth[i].mean(axis=1), kind="stable"):
+                q = np.clip(uv[i, j], -lim, lim).astype(np.float32)
+                hull = cv2.convexHull(q).reshape(-1, 2).astype(np.float64)
+                axis = (ruv[i, j, 0], ruv[i, j, 2])
+                hair = (look.hair, v_hair) if j == 0 else None
+                _draw_part(img, union, hull, axis, colours[j], self.side_light, v_top, v_span, hair)
+
+    def render(
+        self, index: int, frame: int, pose: tuple[CrowdState, list[BodyShape]] | None
+    ) -> VideoFrame:
+        """Frame ``index`` of the video, showing recording frame ``frame`` (``pose`` None: the
+        empty room)."""
+        p = self.p
+        img = self.room.copy()
+        h, w = self.camera.height, self.camera.width
+        silhouette = np.zeros((h, w), bool)
+        coverage = np.zeros((h, w), np.float32)
+        if pose is not None and len(pose[1]):
+            state, shapes = pose
+            pts = body_points(shapes, state.xy, state.heading, state.phase, state.speed)
+            silhouette = render_points(self.camera, pts)
+            self._shadows(img, state, shapes)
+            union = np.zeros((self.hi.height, self.hi.width), np.float32)
+            self._people(img, union, state, pts)
+            coverage = np.asarray(
+                cv2.resize(union, (w, h), interpolation=cv2.INTER_AREA), np.float32
+            )
+        if p.blur_px > 0.0:
+            img = cv2.GaussianBlur(img, (0, 0), p.blur_px)
+        img *= np.float32(self._gain(index))
+        # noise sd √(read² + shot · I); rounding and saturation as an 8-bit sensor does
+        sd = cv2.sqrt(cv2.max(img, 0.0) * p.shot_noise + p.read_noise**2)
+        img += _unit_noise(self.rng, img.shape) * sd
+        out = cv2.convertScaleAbs(cv2.max(img, 0.0))  # rounds and saturates to 0–255
+        return VideoFrame(
+            index=index,
+            frame=frame,
+            t=self.config.frame_time(frame),
+            image=out,
+            silhouette=silhouette,
+            coverage=np.asarray(coverage, np.float32),
+        )
+
+
+def poses(
+    config: SimConfig, site: Site | None = None
+) -> Iterator[tuple[CrowdState, list[BodyShape]]]:
+    """Everyone's state and build at each recording frame, as :func:`clean_masks` sees them.
+
+    Yields ``config.n_frames`` pairs ``(state, shapes)``, ``shapes[i]`` the build of
+    ``state.ids[i]``; ``render_silhouettes(camera, shapes, state.xy, state.heading,
+    state.phase, state.speed)`` is exactly ``clean_masks``' frame (tested).
+    """
+    s = resolve_site(config, site)
+    scene = _Scene(config, s, radio=False, degrade=False)
+    state = scene.crowd.state()
+    scene.register(state, float(EPOCH_MS))
+    dt = 1.0 / config.fps
+    for k in range(config.n_frames):
+        yield state, [scene.bodies[int(i)] for i in state.ids]
+        if k + 1 < config.n_frames:
+            scene.crowd.step(dt)
+            new = scene.crowd.state()
+            scene.register(new, float(config.frame_time(k)))
+            state = new
+
+
+def video_frames(
+    config: SimConfig,
+    site: Site | None = None,
+    *,
+    camera: str | None = None,
+    scale: int = 4,
+    lead_in: int = 0,
+    params: VideoParams | None = None,
+) -> Iterator[VideoFrame]:
+    """The frames of the scene's RGB video, in memory.
+
+    Parameters
+    ----------
+    config : the simulation (the same config as the recording's)
+    site : the site; the default site with ``config.antennas`` antennas when None
+    camera : the camera's id (default: the site's first)
+    scale : output resolution / mask resolution, a positive integer
+    lead_in : empty-room frames before the recording's first frame (a background model's
+        learning period)
+    params : lighting, noise and compression (default :class:`VideoParams`)
+
+    Yields
+    ------
+    VideoFrame
+        ``lead_in + config.n_frames`` frames; images of shape (scale · H, scale · W, 3).
+    """
+    if lead_in < 0:
+        raise InputError(f"lead_in: expected a number of frames ≥ 0, got {lead_in}")
+    s = resolve_site(config, site)
+    cam = s.camera(camera)
+    renderer = _Renderer(config, s, cam, scale, params or VideoParams())
+    for i in range(lead_in):
+        yield renderer.render(i, i - lead_in, None)
+    for k, pose in enumerate(poses(config, s)):
+        yield renderer.render(lead_in + k, k, pose)
+
+
+def write_video(
+    frames: Iterable[VideoFrame],
+    path: str | Path,
+    *,
+    fps: float,
+    jpeg_quality: int = 90,
+    progress: ProgressLike | None = None,
+) -> Path:
+    """Write frames to an MJPG video file (use ``.avi``) and return its path.
+
+    Parameters
+    ----------
+    frames : the frames, all of the same size (e.g. from :func:`video_frames`)
+    path : the file; its directory is created
+    fps : the file's frame rate
+    jpeg_quality : MJPG quality, 1–100
+    progress : ``progress.update(1)`` is called once per frame written
+    """
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    writer: cv2.VideoWriter | None = None
+    try:
+        for frame in frames:
+            if writer is None:
+                h, w = frame.image.shape[:2]
+                fourcc = cv2.VideoWriter.fourcc(*"MJPG")
+                writer = cv2.VideoWriter(str(out), fourcc, float(fps), (w, h))
+                if not writer.isOpened():
+                    raise InputError(
+                        f"path: OpenCV cannot write an MJPG video to {str(out)!r} (use .avi)"
+                    )
+                writer.set(cv2.VIDEOWRITER_PROP_QUALITY, float(jpeg_quality))
+            writer.write(frame.image)
+            if progress is not None:
+                progress.update(1)
+    finally:
+        if writer is not None:
+            writer.release()
+    if writer is None:
+        raise InputError("frames: expected at least one frame to write")
+    return out
+
+
+def render_video(
+    config: SimConfig,
+    path: str | Path,
+    *,
+    site: Site | None = None,
+    camera: str | None = None,
+    scale: int = 4,
+    lead_in: int = 0,
+    params: VideoParams | None = None,
+    progress: ProgressLike | None = None,
+) -> Path:
+    """Write the scene's RGB video to ``path`` (MJPG; use ``.avi``) and return the path.
+
+    Arguments as in :func:`video_frames`; the file has ``lead_in + config.n_frames`` frames of
+    (scale · H, scale · W) pixels at ``config.fps``. ``progress.update(1)`` is called once per
+    frame written. Same config and arguments → the same bytes.
+    """
+    p = params or VideoParams()
+    frames = video_frames(config, site, camera=camera, scale=scale, lead_in=lead_in, params=p)
+    return write_video(frames, path, fps=config.fps, jpeg_quality=p.jpeg_quality, progress=progress)
