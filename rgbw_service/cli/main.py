@@ -18,6 +18,7 @@ from rgbw_service.errors import RgbwError
 # Order is the order of `rgbw --help`.
 COMMANDS: tuple[str, ...] = (
     "rgbw_service.cli.simulate",
+    "rgbw_service.cli.calibrate",
     "rgbw_service.cli.eval",
     "rgbw_service.cli.serve",
     "rgbw_service.cli.replay",

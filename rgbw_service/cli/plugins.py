@@ -12,8 +12,15 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
-EXPERIMENT_MODULES: tuple[str, ...] = ()
-BENCH_MODULES: tuple[str, ...] = ("rgbw_service.bench.serve",)
+EXPERIMENT_MODULES: tuple[str, ...] = (
+    "rgbw_service.experiments.radio",
+    "rgbw_service.experiments.tracking",
+)
+BENCH_MODULES: tuple[str, ...] = (
+    "rgbw_service.bench.serve",
+    "rgbw_service.bench.rings",
+    "rgbw_service.bench.track",
+)
 
 
 @dataclass(frozen=True)
