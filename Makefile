@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/rgbw demo
+	$(BIN)/rgbw demo -o out/demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check rgbw_service phone_bridge tests bench examples

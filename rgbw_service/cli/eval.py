@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from rgbw_service.errors import InputError
 from rgbw_service.evaluation.runner import evaluate
 from rgbw_service.methods import registry
 from rgbw_service.recording.reader import Recording
@@ -40,6 +41,14 @@ def register(sub: Any) -> None:
     p.add_argument("--model", type=Path, default=None, help="fitted radio model (rgbw calibrate)")
     p.add_argument("--window-ms", type=int, default=DEFAULT_WINDOW_MS, help="RSS window, ms")
     p.add_argument("--threshold", type=float, default=1.0, help="true-positive distance, m")
+    p.add_argument(
+        "--tracked",
+        metavar="IDENTITY",
+        choices=("temporal", "hungarian", "greedy"),
+        default=None,
+        help="localization task: score what rgbw-serve publishes — the method's detections "
+        "through the tracker and this identity method — instead of the raw detections",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
 
@@ -63,8 +72,18 @@ def run(args: argparse.Namespace) -> int:
     rec = Recording(args.recording)
     if args.task == "identity":
         return _run_identity(rec, args)
-    loc = registry.build(args.method, rec.site, args.model)
-    res = evaluate(rec, loc, method=args.method, window_ms=args.window_ms, threshold=args.threshold)
+    if args.tracked is not None:
+        from rgbw_service.serve.engine import EngineLocalizer, build_engine
+
+        if args.model is None:
+            raise InputError("--model: --tracked needs a fitted radio model (rgbw calibrate)")
+        engine = build_engine(rec.site, method=args.method, model=args.model, identity=args.tracked)
+        loc: Any = EngineLocalizer(engine)
+        name = f"{args.method}+{args.tracked}"
+    else:
+        loc = registry.build(args.method, rec.site, args.model)
+        name = args.method
+    res = evaluate(rec, loc, method=name, window_ms=args.window_ms, threshold=args.threshold)
     out = res.as_dict()
     if args.json:
         print(json.dumps(_json_safe(out)))
@@ -78,7 +97,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_identity(rec: Recording, args: argparse.Namespace) -> int:
-    from rgbw_service.errors import InputError
     from rgbw_service.track.evaluate import identity_summary, run_recording
     from rgbw_service.track.pipeline import METHODS
 

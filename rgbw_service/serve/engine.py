@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,18 @@ class LocalizerEngine:
             PersonOut(x=float(x), y=float(y), confidence=self.confidence, error_m=self.error_m)
             for x, y in det
         ]
+
+
+class EngineLocalizer:
+    """An engine seen as a :class:`~rgbw_service.methods.base.Localizer`: the positions of the
+    people it would publish, so ``rgbw eval --tracked`` scores exactly what rgbw-serve sends."""
+
+    def __init__(self, engine: LocalizerEngine | TrackingEngine) -> None:
+        self.engine = engine
+
+    def localize(self, frame: FrameBundle) -> np.ndarray:
+        people = self.engine.process(frame)
+        return np.array([[p.x, p.y] for p in people], dtype=float).reshape(-1, 2)
 
 
 class SharedW:
@@ -100,3 +113,31 @@ class TrackingEngine:
             )
             for r in res.records[self.method]
         ]
+
+
+def build_engine(
+    site: Site,
+    *,
+    method: str,
+    model: Path | None,
+    identity: str | None = "temporal",
+) -> LocalizerEngine | TrackingEngine:
+    """The engine ``rgbw-serve`` runs: the localization ``method`` and, when a radio model is
+    given and ``identity`` is not None, tracking and device identity on top.
+
+    RGB-W localizers that run a radio pipeline share it with the identity pipeline (one W per
+    frame).
+    """
+    from rgbw_service.methods import registry
+    from rgbw_service.radio.model import load_model
+    from rgbw_service.radio.pipeline import WPipeline
+
+    localizer = registry.build(method, site, model)
+    if identity is None or model is None:
+        return LocalizerEngine(localizer)
+    share = getattr(localizer, "share_w", None)
+    if share is not None:
+        shared: SharedW = share(SharedW)
+    else:
+        shared = SharedW(WPipeline(site, load_model(model, site)))
+    return TrackingEngine(site, localizer, shared, method=identity)

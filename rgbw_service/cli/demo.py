@@ -1,0 +1,65 @@
+"""``rgbw demo`` (``make demo``): the whole product live on the embedded default site."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import tempfile
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "demo",
+        help="simulate a crowded site and run the live service on it over in-process Zenoh",
+    )
+    p.add_argument("--people", type=int, default=10)
+    p.add_argument("--seconds", type=float, default=20.0, help="length of the live scene")
+    p.add_argument("--seed", type=int, default=7, help="scene seed (the calibration uses another)")
+    p.add_argument("--method", default="cascade", help="localization method")
+    p.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="pictures here")
+    p.add_argument("--json", action="store_true", help="print the final figures as JSON")
+    p.set_defaults(func=run)
+
+
+def _f(v: float) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1%}"
+
+
+def run(args: argparse.Namespace) -> int:
+    from rgbw_service.demo.live import run_demo
+
+    with tempfile.TemporaryDirectory(prefix="rgbw-demo-") as tmp:
+        res = run_demo(
+            Path(tmp),
+            people=args.people,
+            seconds=args.seconds,
+            seed=args.seed,
+            method=args.method,
+            out=args.output,
+        )
+    if args.json:
+        print(json.dumps(res, default=float))
+        return 0
+    live, off = res["live"], res["offline"]
+    print()
+    print(f"method {res['method']} on {args.people} people, {args.seconds:g} s (seed {args.seed})")
+    print(
+        f"  live over Zenoh: recall {_f(live['recall'])}, precision {_f(live['precision'])}, "
+        f"{live['frames']} frames, latency p50 {live['latency_ms']['p50']:.1f} ms / p99 "
+        f"{live['latency_ms']['p99']:.1f} ms, skipped {live['frames_skipped']}"
+    )
+    raw = res["offline_detections"]
+    print(
+        f"  offline, same engine (rgbw eval --tracked temporal): recall {_f(off['recall'])}, "
+        f"precision {_f(off['precision'])}, mean error {off['mean_error_m']:.2f} m"
+    )
+    print(
+        f"  offline, raw detections (rgbw eval): recall {_f(raw['recall'])}, "
+        f"precision {_f(raw['precision'])}, mean error {raw['mean_error_m']:.2f} m"
+    )
+    for p in res["pictures"]:
+        print(f"  wrote {p}")
+    return 0
