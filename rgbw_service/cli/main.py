@@ -17,6 +17,7 @@ from rgbw_service.errors import RgbwError
 
 # Order is the order of `rgbw --help`.
 COMMANDS: tuple[str, ...] = (
+    "rgbw_service.cli.demo",
     "rgbw_service.cli.simulate",
     "rgbw_service.cli.calibrate",
     "rgbw_service.cli.eval",
