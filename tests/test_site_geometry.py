@@ -22,6 +22,7 @@ from rgbw_service.site import (
     pinhole_P,
     project,
 )
+from rgbw_service.site.camera import box_corners
 from rgbw_service.site.default import default_site
 
 
@@ -61,19 +62,16 @@ def test_pinhole_rejects_bad_parameters(kwargs: dict[str, float]) -> None:
 
 
 def _brute_force_rect(cam: Camera, person: Person, x: float, y: float) -> tuple[int, ...] | None:
-    """Project a dense sampling of the person box's surface and take its pixel bounding box."""
-    hw = person.width / 2
-    s = np.linspace(-hw, hw, 15)
-    z = np.linspace(0, person.height, 25)
-    pts = []
-    for a in s:
-        for zz in z:
-            pts += [
-                [x + a, y - hw, zz],
-                [x + a, y + hw, zz],
-                [x - hw, y + a, zz],
-                [x + hw, y + a, zz],
-            ]
+    """Project a dense sampling of the camera-facing person rectangle; take its pixel bbox."""
+    c = camera_center(cam.matrix)
+    d = np.array([x - c[0], y - c[1]])
+    d /= np.linalg.norm(d)
+    side = np.array([-d[1], d[0]])
+    pts = [
+        [x + a * side[0], y + a * side[1], zz]
+        for a in np.linspace(-person.width / 2, person.width / 2, 21)
+        for zz in np.linspace(0, person.height, 25)
+    ]
     uv, depth = project(cam.matrix, np.array(pts))
     if np.any(depth <= 1e-3):
         return None
@@ -84,6 +82,17 @@ def _brute_force_rect(cam: Camera, person: Person, x: float, y: float) -> tuple[
     if u1 <= u0 or v1 <= v0:
         return None
     return u0, v0, u1, v1
+
+
+def test_person_model_faces_the_camera_and_has_its_width() -> None:
+    site = default_site()
+    cam, person = site.cameras[0], site.person
+    corners = box_corners(np.array([[4.0, 4.0]]), person, camera_center(cam.matrix)[:2])[0]
+    # Width on the ground equals person.width, perpendicular to the camera's line of sight.
+    assert np.isclose(np.linalg.norm(corners[1, :2] - corners[0, :2]), person.width)
+    view = np.array([4.0, 4.0]) - camera_center(cam.matrix)[:2]
+    assert abs(np.dot(corners[1, :2] - corners[0, :2], view)) < 1e-9
+    assert set(corners[:, 2]) == {0.0, person.height}
 
 
 @settings(max_examples=60, deadline=None)

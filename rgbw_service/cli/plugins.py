@@ -15,11 +15,13 @@ from dataclasses import dataclass
 EXPERIMENT_MODULES: tuple[str, ...] = (
     "rgbw_service.experiments.radio",
     "rgbw_service.experiments.tracking",
+    "rgbw_service.experiments.localization",
 )
 BENCH_MODULES: tuple[str, ...] = (
     "rgbw_service.bench.serve",
     "rgbw_service.bench.rings",
     "rgbw_service.bench.track",
+    "rgbw_service.bench.localize",
 )
 
 

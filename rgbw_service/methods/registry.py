@@ -13,7 +13,7 @@ from rgbw_service.errors import InputError
 from rgbw_service.methods.base import Localizer, MethodInfo
 from rgbw_service.site.model import Site
 
-METHOD_MODULES: tuple[str, ...] = ("rgbw_service.radio.methods",)
+METHOD_MODULES: tuple[str, ...] = ("rgbw_service.radio.methods", "rgbw_service.localize.methods")
 
 _REGISTRY: dict[str, MethodInfo] = {}
 _loaded = False

@@ -103,26 +103,33 @@ def camera_center(P: np.ndarray) -> np.ndarray:
     return np.asarray(-np.linalg.solve(Pn[:, :3], Pn[:, 3]))
 
 
-def box_corners(xy: np.ndarray, person: Person) -> np.ndarray:
+def box_corners(xy: np.ndarray, person: Person, camera_xy: np.ndarray) -> np.ndarray:
     """Corners of the person model standing at each ground point.
 
-    The model is an axis-aligned box of side ``person.width`` and height ``person.height``
-    centred on the point. Returns an ndarray of shape (n, 8, 3).
+    The model is a vertical rectangle ("billboard") of width ``person.width`` and height
+    ``person.height`` centred on the point and facing the camera: perpendicular, on the ground,
+    to the line from the camera centre's ground point ``camera_xy`` (shape (2,)). A standing
+    person seen from any side is about that wide, so its image is the rectangle a silhouette
+    fills best (a box's diagonal would be √2 too wide). Returns an ndarray of shape (n, 4, 3).
     """
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    hw = person.width / 2.0
-    offs = np.array(
-        [[dx, dy, dz] for dx in (-hw, hw) for dy in (-hw, hw) for dz in (0.0, person.height)]
-    )
-    base = np.column_stack([xy, np.zeros(len(xy))])
-    return np.asarray(base[:, None, :] + offs[None, :, :])
+    d = xy - np.asarray(camera_xy, dtype=float).reshape(1, 2)
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    d = np.where(norm > 1e-9, d / np.maximum(norm, 1e-9), np.array([[1.0, 0.0]]))
+    side = np.column_stack([-d[:, 1], d[:, 0]]) * (person.width / 2.0)  # (n, 2)
+    out = np.empty((len(xy), 4, 3))
+    for k, (s, z) in enumerate(((-1, 0.0), (1, 0.0), (-1, person.height), (1, person.height))):
+        out[:, k, :2] = xy + s * side
+        out[:, k, 2] = z
+    return out
 
 
 def person_rects(camera: Camera, person: Person, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Image rectangles of the person model at ground points (the foreground atoms of §4.2).
 
-    The rectangle is the bounding box of the projected corners of the person box, turned into
-    whole pixels (every pixel the box overlaps) and clipped to the image.
+    The rectangle is the bounding box of the projected corners of the person model (a
+    camera-facing vertical rectangle, :func:`box_corners`), turned into whole pixels (every
+    pixel it overlaps) and clipped to the image.
 
     Parameters
     ----------
@@ -137,11 +144,11 @@ def person_rects(camera: Camera, person: Person, xy: np.ndarray) -> tuple[np.nda
     visible : ndarray of shape (n,), bool: every corner is in front of the camera and the
         clipped rectangle is not empty.
     """
-    corners = box_corners(xy, person)
-    n = corners.shape[0]
+    corners = box_corners(xy, person, camera_center(camera.matrix)[:2])
+    n, k = corners.shape[:2]
     uv, depth = project(camera.matrix, corners.reshape(-1, 3))
-    uv = uv.reshape(n, 8, 2)
-    depth = depth.reshape(n, 8)
+    uv = uv.reshape(n, k, 2)
+    depth = depth.reshape(n, k)
     front = np.all(depth > 1e-3, axis=1)
     rects = np.zeros((n, 4), dtype=np.int64)
     if not front.any():

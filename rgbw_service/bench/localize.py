@@ -1,0 +1,176 @@
+"""``rgbw bench localize``: per-frame time of the whole localizer (radio pipeline + cascade).
+
+Simulated frames of the default site (8 × 8 m, 160 × 120 mask, 4 antennas); the radio model is
+fitted on a short calibration walk of another seed. Reported: the per-frame time at 12 people
+on the 0.1 m grid, its growth with the number of people and the grid step, the dictionary build
+time and memory, and the ratio to the OSQP reference path on the same frames. The reference
+builds dense Gram matrices, so the ratio is measured on a coarser grid (``--ref-step``) where
+it fits in memory; both paths solve the identical problems there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rgbw_service.bench.machine import machine_info
+from rgbw_service.cli import plugins
+from rgbw_service.evaluation import iter_frames
+from rgbw_service.localize.cascade import cascade
+from rgbw_service.localize.localizer import SparseLocalizer
+from rgbw_service.radio.model import RadioModel
+from rgbw_service.recording.reader import Recording
+from rgbw_service.site.default import default_site
+from rgbw_service.stream.frames import FrameBundle
+
+
+def _setup(workdir: Path, calib_s: float) -> RadioModel:
+    from rgbw_service.radio.model import fit_model
+    from rgbw_service.radio.samples import labelled_samples
+    from rgbw_service.sim import SimConfig, simulate
+
+    cal = Recording(simulate(SimConfig(calibration=True, seconds=calib_s, seed=7), workdir / "c"))
+    return fit_model(cal.site, labelled_samples(cal))
+
+
+def _frames(workdir: Path, people: int, step: float, n: int) -> list[FrameBundle]:
+    from rgbw_service.sim import SimConfig, simulate
+
+    site = default_site(step=step)
+    cfg = SimConfig(people=people, seconds=max(2.0, (n + 15) / 15.0), seed=1000 + people)
+    rec = Recording(simulate(cfg, workdir / f"p{people}-s{step:g}", site=site))
+    return list(iter_frames(rec))[-n:]
+
+
+def _time_frames(loc: SparseLocalizer, frames: list[FrameBundle]) -> float:
+    """Median seconds per frame of ``loc.localize`` (pipeline included)."""
+    ts = []
+    for fb in frames:
+        t0 = time.perf_counter()
+        loc.localize(fb)
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def _build(step: float, model: RadioModel) -> tuple[float, float, SparseLocalizer]:
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    loc = SparseLocalizer(default_site(step=step), "cascade", model)
+    dt = time.perf_counter() - t0
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    return dt, peak, loc
+
+
+def run(args: argparse.Namespace) -> int:
+    out: dict[str, Any] = {"machine": machine_info()}
+    with tempfile.TemporaryDirectory(prefix="rgbw-bench-") as tmp:
+        wd = Path(tmp)
+        model = _setup(wd, args.calibration_seconds)
+        build_s, build_mb, loc = _build(0.1, model)
+        out["dictionary"] = {
+            "step_m": 0.1,
+            "points": loc.dictionary.n_points,
+            "build_s": build_s,
+            "peak_mib": build_mb,
+        }
+        frames = _frames(wd, 12, 0.1, args.frames)
+        per = _time_frames(loc, frames)
+        out["main"] = {
+            "people": 12,
+            "step_m": 0.1,
+            "ms_per_frame": 1e3 * per,
+            "frames_per_s": 1.0 / per,
+        }
+        out["people"] = []
+        for n in args.people:
+            fl = _frames(wd, n, 0.1, args.frames)
+            lp = SparseLocalizer(default_site(step=0.1), "cascade", model)
+            out["people"].append({"people": n, "ms_per_frame": 1e3 * _time_frames(lp, fl)})
+        out["step"] = []
+        for st in args.steps:
+            fl = _frames(wd, 12, st, args.frames)
+            bs, bm, ls = _build(st, model)
+            out["step"].append(
+                {
+                    "step_m": st,
+                    "points": ls.dictionary.n_points,
+                    "build_s": bs,
+                    "build_peak_mib": bm,
+                    "ms_per_frame": 1e3 * _time_frames(ls, fl),
+                }
+            )
+        # fast against the OSQP reference on identical problems (coarse grid)
+        fl = _frames(wd, 12, args.ref_step, args.ref_frames)
+        lr = SparseLocalizer(default_site(step=args.ref_step), "cascade", model)
+        fast_t, ref_t, gap = [], [], 0.0
+        for fb in fl:
+            obs = lr.observe(fb)
+            t0 = time.perf_counter()
+            a = cascade(lr.dictionary, obs, noise=lr.params.noise, solver="fast")
+            t1 = time.perf_counter()
+            b = cascade(lr.dictionary, obs, noise=lr.params.noise, solver="reference")
+            t2 = time.perf_counter()
+            fast_t.append(t1 - t0)
+            ref_t.append(t2 - t1)
+            gap = max(gap, float(np.abs(a.occupancy - b.occupancy).max(initial=0.0)))
+        out["reference"] = {
+            "step_m": args.ref_step,
+            "points": lr.dictionary.n_points,
+            "fast_ms": 1e3 * float(np.median(fast_t)),
+            "osqp_ms": 1e3 * float(np.median(ref_t)),
+            "ratio": float(np.median(ref_t) / np.median(fast_t)),
+            "max_abs_x_diff": gap,
+        }
+    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    m = out["machine"]
+    print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}")
+    d = out["dictionary"]
+    print(
+        f"dictionary: {d['points']} points, build {d['build_s']:.2f} s, "
+        f"peak {d['peak_mib']:.0f} MiB (tracemalloc)"
+    )
+    mm = out["main"]
+    print(
+        f"12 people, 0.1 m: {mm['ms_per_frame']:.1f} ms/frame = {mm['frames_per_s']:.1f} frames/s"
+    )
+    for r in out["people"]:
+        print(f"  people {r['people']:3d}: {r['ms_per_frame']:8.1f} ms/frame")
+    for r in out["step"]:
+        print(
+            f"  step {r['step_m']:.2f} m ({r['points']} points): {r['ms_per_frame']:8.1f} "
+            f"ms/frame, build {r['build_s']:.2f} s, {r['build_peak_mib']:.0f} MiB"
+        )
+    r = out["reference"]
+    print(
+        f"reference at {r['step_m']} m ({r['points']} points): OSQP {r['osqp_ms']:.0f} ms, "
+        f"fast {r['fast_ms']:.1f} ms, ratio {r['ratio']:.0f}×, max |Δx| {r['max_abs_x_diff']:.1e}"
+    )
+    print(f"peak RSS {out['peak_rss_mib']:.0f} MiB")
+    return 0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--frames", type=int, default=10, help="frames timed per configuration")
+    p.add_argument("--people", type=int, nargs="+", default=[2, 6, 12, 20, 30])
+    p.add_argument("--steps", type=float, nargs="+", default=[0.2, 0.1, 0.05])
+    p.add_argument("--ref-step", type=float, default=0.4, help="grid step of the OSQP ratio")
+    p.add_argument("--ref-frames", type=int, default=3)
+    p.add_argument("--calibration-seconds", type=float, default=120.0)
+    p.add_argument("--json", action="store_true")
+
+
+plugins.bench(
+    plugins.Entry("localize", "per-frame time of the cascade localizer", add_arguments, run)
+)

@@ -1,0 +1,304 @@
+"""``rgbw experiment table1``, ``table2`` and ``fig7``: localization (paper §6.2).
+
+Every run simulates (or reuses, in ``--workdir``) one calibration walk and fits the radio model
+on it, then simulates crowd sessions with *other* seeds and scores every method on them at the
+paper's 1 m threshold, micro-averaged over the seeds. ``--stride k`` scores every k-th frame
+(the radio pipeline still sees every frame, so its temporal state is that of a live run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rgbw_service.cli import plugins
+from rgbw_service.cli.progress import Progress
+from rgbw_service.evaluation import iter_frames, match_frame, paired_truth
+from rgbw_service.localize.localizer import SparseLocalizer
+from rgbw_service.methods.base import Localizer
+from rgbw_service.methods.registry import available
+from rgbw_service.recording.reader import Recording
+
+PAPER_TABLE1: dict[str, tuple[float, float]] = {
+    "o-lasso": (45.6, 60.1),
+    "scoop": (43.4, 43.2),
+    "asp": (43.4, 39.2),
+    "trilateration": (27.2, 6.1),
+    "fingerprinting": (27.0, 9.2),
+    "ring-only": (40.5, 61.7),
+    "rgbw-asp": (43.4, 26.6),
+    "cascade": (69.5, 72.7),
+}
+"""Table 1 of the paper: method → (recall %, precision %)."""
+PAPER_TABLE2: dict[float, tuple[float, float]] = {
+    1.0: (82.0, 98.1),
+    0.8: (78.0, 98.0),
+    0.6: (77.0, 99.0),
+    0.4: (75.0, 98.6),
+    0.2: (71.0, 94.5),
+    0.0: (74.0, 96.0),
+}
+TABLE1_METHODS = tuple(PAPER_TABLE1)
+FIG7_METHODS = ("o-lasso", "scoop", "asp", "ring-only", "rgbw-asp", "cascade")
+
+
+def add_common(p: argparse.ArgumentParser, *, people: int = 12) -> None:
+    p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
+    p.add_argument("--people", type=int, default=people, help="people in each crowd session")
+    p.add_argument("--seconds", type=float, default=20.0, help="length of each crowd session")
+    p.add_argument("--seeds", type=int, nargs="+", default=[31, 32, 33], help="crowd seeds")
+    p.add_argument("--stride", type=int, default=5, help="score every k-th frame")
+    p.add_argument("--calibration-seconds", type=float, default=300.0)
+    p.add_argument("--calibration-seed", type=int, default=2)
+    p.add_argument("--workdir", type=Path, default=None, help="cache of recordings and model")
+    p.add_argument("--json", action="store_true", help="print the numbers as JSON")
+
+
+def _simulate(out: Path, **kw: Any) -> Recording:
+    from rgbw_service.sim import SimConfig, simulate
+
+    if not (out / "stream.msgpack").is_file():
+        simulate(SimConfig(**kw), out)
+    return Recording(out)
+
+
+def calibration_model(args: argparse.Namespace, workdir: Path) -> Path:
+    """Simulate the calibration walk and fit the radio model (cached); returns the model path."""
+    from rgbw_service.radio.model import fit_model
+    from rgbw_service.radio.modelfile import save_model
+    from rgbw_service.radio.samples import labelled_samples
+
+    if args.calibration_seed in args.seeds:
+        raise SystemExit("--calibration-seed must differ from every --seeds value")
+    tag = f"{args.preset}-{args.calibration_seconds:g}s-seed{args.calibration_seed}"
+    path = workdir / f"model-{tag}.json"
+    if not path.is_file():
+        cal = _simulate(
+            workdir / f"calib-{tag}",
+            preset=args.preset,
+            calibration=True,
+            seconds=args.calibration_seconds,
+            seed=args.calibration_seed,
+        )
+        save_model(fit_model(cal.site, labelled_samples(cal)), path)
+    return path
+
+
+def crowd(args: argparse.Namespace, workdir: Path, seed: int, **kw: Any) -> Recording:
+    cfg: dict[str, Any] = {"preset": args.preset, "people": args.people, "seconds": args.seconds}
+    cfg.update(kw)
+    tag = "-".join(f"{k}{v:g}" if isinstance(v, float) else f"{k}{v}" for k, v in cfg.items())
+    return _simulate(workdir / f"crowd-{tag}-seed{seed}", seed=seed, **cfg)
+
+
+def score(
+    recording: Recording, localizer: Localizer, stride: int, progress: Progress | None = None
+) -> tuple[int, int, int]:
+    """(true positives, detections, people) over every ``stride``-th frame, 1 m threshold."""
+    tp = nd = nt = 0
+    for k, (fb, tf) in enumerate(paired_truth(iter_frames(recording), recording)):
+        if k % stride:
+            if isinstance(localizer, SparseLocalizer):
+                if localizer.pipeline is not None:
+                    localizer.observe(fb)  # keep the radio pipeline's temporal state
+            else:
+                localizer.localize(fb)
+            continue
+        m = match_frame(localizer.localize(fb), tf.xy)
+        tp, nd, nt = tp + m.tp, nd + m.n_detections, nt + m.n_truth
+        if progress is not None:
+            progress.update(1)
+    return tp, nd, nt
+
+
+def evaluate_methods(
+    recs: list[Recording], model: Path, methods: tuple[str, ...], stride: int, label: str
+) -> dict[str, dict[str, float]]:
+    """Recall and precision (%) of each method, micro-averaged over the recordings."""
+    reg = available()
+    frames = sum(len(range(0, _n_frames(r), stride)) for r in recs)
+    out: dict[str, dict[str, float]] = {}
+    with Progress(frames * len(methods), label) as prog:
+        for name in methods:
+            if name not in reg:
+                continue
+            tot = np.zeros(3, dtype=np.int64)
+            for rec in recs:
+                loc = reg[name].factory(rec.site, model if reg[name].needs_model else None)
+                tot += np.array(score(rec, loc, stride, prog))
+            tp, nd, nt = (int(v) for v in tot)
+            out[name] = {
+                "recall": 100.0 * tp / max(nt, 1),
+                "precision": 100.0 * tp / max(nd, 1),
+                "family": reg[name].family,  # type: ignore[dict-item]
+            }
+    return out
+
+
+def _n_frames(rec: Recording) -> int:
+    return sum(1 for _ in rec.truth_frames()) or 1
+
+
+def _workdir(args: argparse.Namespace) -> tuple[Path, tempfile.TemporaryDirectory[str] | None]:
+    if args.workdir is not None:
+        args.workdir.mkdir(parents=True, exist_ok=True)
+        return args.workdir, None
+    tmp = tempfile.TemporaryDirectory(prefix="rgbw-loc-")
+    return Path(tmp.name), tmp
+
+
+def run_table1(args: argparse.Namespace) -> int:
+    wd, tmp = _workdir(args)
+    try:
+        model = calibration_model(args, wd)
+        recs = [crowd(args, wd, s) for s in args.seeds]
+        res = evaluate_methods(recs, model, TABLE1_METHODS, args.stride, "table1")
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    rows = [
+        {
+            "method": k,
+            **v,
+            "paper_recall": PAPER_TABLE1[k][0],
+            "paper_precision": PAPER_TABLE1[k][1],
+        }
+        for k, v in res.items()
+    ]
+    if args.json:
+        print(json.dumps({"config": _cfg(args), "rows": rows}, indent=2))
+        return 0
+    print(f"Table 1 — {args.people} people, seeds {args.seeds}, {args.seconds:g} s, 1 m threshold")
+    print(
+        f"{'family':9s} {'method':15s} {'recall':>7s} {'prec.':>7s}   "
+        f"{'paper R':>7s} {'paper P':>7s}"
+    )
+    for r in rows:
+        print(
+            f"{r['family']:9s} {r['method']:15s} {r['recall']:6.1f}% {r['precision']:6.1f}%   "
+            f"{r['paper_recall']:6.1f}% {r['paper_precision']:6.1f}%"
+        )
+    return 0
+
+
+def run_table2(args: argparse.Namespace) -> int:
+    wd, tmp = _workdir(args)
+    rows = []
+    try:
+        model = calibration_model(args, wd)
+        for frac in args.fractions:
+            recs = [crowd(args, wd, s, w_fraction=frac) for s in args.seeds]
+            res = evaluate_methods(recs, model, ("cascade",), args.stride, f"table2 {frac:.0%}")
+            paper = PAPER_TABLE2.get(round(frac, 1), (float("nan"), float("nan")))
+            rows.append(
+                {
+                    "w_fraction": frac,
+                    **res["cascade"],
+                    "paper_recall": paper[0],
+                    "paper_precision": paper[1],
+                }
+            )
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    if args.json:
+        print(json.dumps({"config": _cfg(args), "rows": rows}, indent=2))
+        return 0
+    print(f"Table 2 — cascade, {args.people} people, seeds {args.seeds}")
+    print(f"{'W-enabled':>9s} {'recall':>7s} {'prec.':>7s}   {'paper R':>7s} {'paper P':>7s}")
+    for r in rows:
+        print(
+            f"{r['w_fraction']:9.0%} {r['recall']:6.1f}% {r['precision']:6.1f}%   "
+            f"{r['paper_recall']:6.1f}% {r['paper_precision']:6.1f}%"
+        )
+    return 0
+
+
+def run_fig7(args: argparse.Namespace) -> int:
+    wd, tmp = _workdir(args)
+    points: dict[str, list[dict[str, float]]] = {}
+    try:
+        model = calibration_model(args, wd)
+        for n in args.counts:
+            recs = [crowd(args, wd, s, people=n) for s in args.seeds]
+            res = evaluate_methods(recs, model, FIG7_METHODS, args.stride, f"fig7 {n} people")
+            for k, v in res.items():
+                points.setdefault(k, []).append({"people": n, **v})
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    if args.plot is not None:
+        _plot_fig7(points, args.plot)
+    if args.json:
+        print(json.dumps({"config": _cfg(args), "points": points}, indent=2))
+        return 0
+    print(f"Fig. 7 — recall / precision against the number of people, seeds {args.seeds}")
+    print(f"{'method':10s} " + " ".join(f"{n:>11d}" for n in args.counts))
+    for k, pts in points.items():
+        print(f"{k:10s} " + " ".join(f"{p['recall']:5.1f}/{p['precision']:5.1f}" for p in pts))
+    return 0
+
+
+def _plot_fig7(points: dict[str, list[dict[str, float]]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for k, pts in points.items():
+        n = [p["people"] for p in pts]
+        axes[0].plot(n, [p["recall"] for p in pts], marker="o", label=k)
+        axes[1].plot(n, [p["precision"] for p in pts], marker="o", label=k)
+    for ax, name in zip(axes, ("recall (%)", "precision (%)"), strict=True):
+        ax.set_xlabel("number of people")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _cfg(args: argparse.Namespace) -> dict[str, Any]:
+    keep = (
+        "preset",
+        "people",
+        "seconds",
+        "seeds",
+        "stride",
+        "calibration_seconds",
+        "calibration_seed",
+    )
+    return {k: getattr(args, k) for k in keep}
+
+
+def _add_table2(p: argparse.ArgumentParser) -> None:
+    add_common(p)
+    p.add_argument("--fractions", type=float, nargs="+", default=[1.0, 0.8, 0.6, 0.4, 0.2, 0.0])
+
+
+def _add_fig7(p: argparse.ArgumentParser) -> None:
+    add_common(p)
+    p.add_argument("--counts", type=int, nargs="+", default=[2, 4, 6, 8, 10, 12])
+    p.add_argument("--plot", type=Path, default=None, help="draw the figure to this file")
+
+
+plugins.experiment(
+    plugins.Entry("table1", "Table 1: recall and precision of every method", add_common, run_table1)
+)
+plugins.experiment(
+    plugins.Entry(
+        "table2", "Table 2: the cascade against the W-enabled share", _add_table2, run_table2
+    )
+)
+plugins.experiment(
+    plugins.Entry(
+        "fig7", "Fig. 7: recall and precision against the number of people", _add_fig7, run_fig7
+    )
+)

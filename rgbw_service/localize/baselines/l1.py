@@ -1,0 +1,111 @@
+"""The ℓ1 baselines: ASP ([15]), O-Lasso (re-weighted ℓ1, [1]) and RGB-W ASP (no cascade)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rgbw_service.localize.dictionary import FOREGROUND_ONLY, Dictionary
+from rgbw_service.localize.observation import Observation
+from rgbw_service.localize.solvers.homotopy import positive_homotopy
+from rgbw_service.localize.solvers.problem import QuadProblem
+
+
+class ScaledProblem:
+    """The problem of the dictionary ``A·diag(s)``: weighted ℓ1 as a plain ℓ1 problem.
+
+    ``min ½‖b − Ax‖² + λ Σ w_j x_j`` equals, with ``x = s ⊙ z`` and ``s = 1 / w``, the problem
+    ``min ½‖b − A diag(s) z‖² + λ 1ᵀz``. (The ridge applies to z.)
+    """
+
+    def __init__(self, base: QuadProblem, scale: np.ndarray) -> None:
+        self.base, self.scale = base, np.asarray(scale, dtype=float)
+        self._c0: np.ndarray = np.asarray(self.scale * base.c0)
+
+    @property
+    def n_atoms(self) -> int:
+        return self.base.n_atoms
+
+    @property
+    def c0(self) -> np.ndarray:
+        return self._c0
+
+    @property
+    def bb(self) -> float:
+        return self.base.bb
+
+    @property
+    def ridge(self) -> float:
+        return self.base.ridge
+
+    def columns(self, atoms: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        cols = self.base.columns(atoms, rows)
+        rs = self.scale if rows is None else self.scale[np.asarray(rows, dtype=np.int64)]
+        return np.asarray(rs[:, None] * cols * self.scale[np.asarray(atoms, dtype=np.int64)])
+
+
+def _eps(obs: Observation, noise: float) -> float:
+    return float(np.sqrt(noise * obs.F.sum()))
+
+
+def _restricted(dictionary: Dictionary, obs: Observation, min_support: float) -> np.ndarray:
+    """Candidate positions kept (the cascade's rule, so all methods share one dictionary)."""
+    if min_support <= 0:
+        return np.arange(dictionary.n_points)
+    return dictionary.supported(obs.F.astype(float), min_support)
+
+
+def _expand(dictionary: Dictionary, keep: np.ndarray, x: np.ndarray) -> np.ndarray:
+    out = np.zeros(dictionary.n_points)
+    out[keep] = x
+    return out
+
+
+def asp(
+    dictionary: Dictionary, obs: Observation, *, noise: float = 0.35, min_support: float = 0.0
+) -> np.ndarray:
+    """BPDN on the foreground-only atoms: occupancy of shape (m,)."""
+    keep = _restricted(dictionary, obs, min_support)
+    p = dictionary.restrict(keep).problem(obs.F.astype(float), None, (FOREGROUND_ONLY,))
+    return _expand(dictionary, keep, positive_homotopy(p, target_residual=_eps(obs, noise)).x)
+
+
+def o_lasso(
+    dictionary: Dictionary,
+    obs: Observation,
+    *,
+    noise: float = 0.35,
+    iterations: int = 4,
+    delta: float = 0.1,
+    min_support: float = 0.0,
+) -> np.ndarray:
+    """Re-weighted ℓ1 ([1], after Candès–Wakin–Boyd): occupancy of shape (m,).
+
+    Each round solves the weighted BPDN ``min Σ w_j x_j s.t. ‖b − Ax‖ ≤ ε`` with
+    ``w_j = 1 / (x_j + δ)`` from the previous round (all ones at first), which drives the
+    solution towards the sparsest one consistent with the noise level.
+    """
+    keep = _restricted(dictionary, obs, min_support)
+    p = dictionary.restrict(keep).problem(obs.F.astype(float), None, (FOREGROUND_ONLY,))
+    eps = _eps(obs, noise)
+    x = positive_homotopy(p, target_residual=eps).x
+    for _ in range(iterations - 1):
+        s = x + delta  # s = 1 / w
+        z = positive_homotopy(ScaledProblem(p, s), target_residual=eps).x
+        x = s * z
+    return _expand(dictionary, keep, x)
+
+
+def rgbw_asp(
+    dictionary: Dictionary, obs: Observation, *, noise: float = 0.35, min_support: float = 0.0
+) -> np.ndarray:
+    """One BPDN over the foreground-only and the frame's RGB-W atoms (no cascade): (m,).
+
+    ε² is the same share ``noise`` of the whole ‖b‖² (foreground and weighted rings).
+    """
+    keep = _restricted(dictionary, obs, min_support)
+    sub = dictionary.restrict(keep)
+    kinds = (FOREGROUND_ONLY, *obs.distinct_kinds)
+    W = obs.W if obs.distinct_kinds else None
+    p = sub.problem(obs.F.astype(float), W, kinds)
+    x = positive_homotopy(p, target_residual=float(np.sqrt(noise * p.bb))).x
+    return _expand(dictionary, keep, x.reshape(len(kinds), sub.n_points).sum(axis=0))

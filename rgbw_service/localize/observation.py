@@ -1,0 +1,102 @@
+"""The observation b = [F; W] of Eq. 7 and the W side information of Algorithm 1.
+
+F is the binary foreground mask, W the frame's ring image (the sum over devices of their rings,
+from the radio pipeline). Besides b, the cascade needs the antenna subset of every device (which
+incomplete atoms occur) and N, the number of devices that reach W.
+
+N. Algorithm 1 takes N, the number of device ids heard in the window, as the ℓ1 budget of the
+RGB-W Lasso. A device whose every antenna was classified noisy is heard but draws no ring; an
+RGB-W atom for it would predict ring mass that W does not have. We therefore count in N only the
+devices with at least one clean ring (``n_w``), and leave the others to the foreground step
+(step 3), like people without a phone. ``n_heard`` keeps the paper's count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rgbw_service.errors import InputError
+from rgbw_service.localize.dictionary import Dictionary
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One frame's b and W side information.
+
+    Attributes
+    ----------
+    F : bool ndarray of shape (H, W), the foreground mask
+    W : float ndarray of shape (ny, nx), the ring image (zeros without W data)
+    kinds : antenna-subset bit mask of each device with at least one clean ring
+    n_heard : number of device ids heard in the window
+    """
+
+    F: np.ndarray
+    W: np.ndarray
+    kinds: tuple[int, ...]
+    n_heard: int
+
+    @property
+    def n_w(self) -> int:
+        """N of Algorithm 1 as used here: devices with at least one clean ring."""
+        return len(self.kinds)
+
+    @property
+    def distinct_kinds(self) -> tuple[int, ...]:
+        """The incomplete-atom kinds that occur, sorted."""
+        return tuple(sorted(set(self.kinds)))
+
+
+def make_observation(
+    dictionary: Dictionary,
+    mask: np.ndarray,
+    W: np.ndarray | None = None,
+    device_antennas: Sequence[Sequence[str]] = (),
+    n_heard: int | None = None,
+) -> Observation:
+    """Validate a frame's inputs against the dictionary and build its :class:`Observation`.
+
+    Parameters
+    ----------
+    dictionary : the site's dictionary
+    mask : ndarray of shape (H, W), the foreground mask (bool, or 0/1)
+    W : ndarray of shape (ny, nx), the ring image; None for no W data
+    device_antennas : for each device heard, the ids of its clean antennas (may be empty)
+    n_heard : devices heard (default ``len(device_antennas)``)
+
+    Raises
+    ------
+    InputError
+        On a mask or ring image of the wrong shape, non-finite or negative values, or an
+        antenna the site does not have.
+    """
+    shape = dictionary.foreground.shape
+    F = np.asarray(mask)
+    if F.shape != shape:
+        raise InputError(
+            f"mask: expected shape {shape} (height, width) of the camera, got {F.shape}"
+        )
+    if F.dtype != bool:
+        if not np.all(np.isin(F, (0, 1))):
+            raise InputError("mask: expected a binary image (bool or 0/1)")
+        F = F.astype(bool)
+    kinds = tuple(dictionary.kind_of(a) for a in device_antennas if len(a) > 0)
+    if dictionary.rings is None:
+        if kinds:
+            raise InputError("device rings given, but the dictionary has no ring atoms")
+        Wf = np.zeros((0, 0))
+    else:
+        grid_shape = dictionary.rings.grid.shape
+        if W is None:
+            Wf = np.zeros(grid_shape)
+        else:
+            Wf = np.asarray(W, dtype=np.float64)
+            if Wf.shape != grid_shape:
+                raise InputError(f"W: expected shape {grid_shape}, got {Wf.shape}")
+            if not np.all(np.isfinite(Wf)) or (Wf < 0).any():
+                raise InputError("W: expected finite, nonnegative ring counts")
+    heard = len(device_antennas) if n_heard is None else int(n_heard)
+    return Observation(F=F, W=Wf, kinds=kinds, n_heard=heard)

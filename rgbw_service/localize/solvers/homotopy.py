@@ -1,0 +1,241 @@
+"""The fast path: a nonnegative homotopy (positive LARS-Lasso) with exact stopping rules.
+
+For ``min ½‖b − Ax‖² + ½τ‖x‖² + λ·1ᵀx, x ≥ 0`` the solution x(λ) is piecewise linear in λ.
+Starting from λ = max_j (Aᵀb)_j with x = 0, we follow it downwards. On the active set S the
+optimality conditions ``c_S = λ·1`` with ``c = Aᵀb − (AᵀA + τI)x`` give the direction
+
+    (AᵀA + τI)_SS d = 1,    x_S(λ − t) = x_S + t·d,
+
+until an atom joins (its correlation reaches λ), an active coefficient hits zero (it leaves),
+or a stopping rule fires inside the segment. Both rules of the cascade are exact there:
+
+- ``target_sum`` N (Algorithm 1 step 1, ‖x‖₁ = N with x ≥ 0): ``1ᵀx`` is linear in t and strictly
+  increasing; λ may go below zero (λ is the multiplier of the equality constraint).
+- ``target_residual`` ε (BPDN, step 3): ``‖b − Ax(t)‖²`` is a quadratic in t, decreasing; we stop
+  at its root ε², or at λ = 0 (the nonnegative least-squares end) if ε is out of reach.
+
+Only Gram columns of atoms that become active are computed.
+
+Screening. With A ≥ 0 and x ≥ 0 every correlation obeys ``c_j ≤ (Aᵀb)_j``, so an atom whose
+``(Aᵀb)_j`` is at most the final λ is zero at the optimum. We therefore run the homotopy on the
+atoms with ``(Aᵀb)_j ≥ θ`` first, then certify the result: atoms outside with ``(Aᵀb)_j`` above the
+final λ get their exact correlation checked, and any violation re-runs on a larger set.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from rgbw_service.localize.solvers.problem import QuadProblem
+
+_TINY = 1e-12
+
+
+class ToleranceWarning(UserWarning):
+    """A solver stopped before reaching its tolerance or iteration budget."""
+
+
+@dataclass(frozen=True)
+class HomotopyResult:
+    """Result of :func:`positive_homotopy`.
+
+    Attributes
+    ----------
+    x : ndarray of shape (n_atoms,), the solution (≥ 0)
+    lam : the final λ (the multiplier of the sum constraint for ``target_sum``)
+    residual_sq : ``‖b − Ax‖²``
+    reached : whether the stopping target was met (False: stopped at ``lam_min``)
+    n_iter : homotopy segments followed (summed over screening rounds)
+    n_screened : atoms the last round worked on
+    """
+
+    x: np.ndarray
+    lam: float
+    residual_sq: float
+    reached: bool
+    n_iter: int
+    n_screened: int
+
+
+def _segment_stop_residual(R0: float, a1: float, a2: float, eps_sq: float) -> float:
+    """Smallest t > 0 with R0 + 2·a1·t + a2·t² = eps_sq, or inf."""
+    gap = R0 - eps_sq
+    if gap <= 0:
+        return 0.0
+    if a2 <= _TINY:
+        return gap / (-2.0 * a1) if a1 < 0 else np.inf
+    disc = a1 * a1 - a2 * gap
+    if disc < 0:
+        return np.inf
+    return float((-a1 - np.sqrt(disc)) / a2)
+
+
+def _run(
+    problem: QuadProblem,
+    rows: np.ndarray,
+    *,
+    target_sum: float | None,
+    eps_sq: float | None,
+    lam_min: float,
+    max_iter: int,
+) -> tuple[np.ndarray, np.ndarray, float, float, bool, int]:
+    """The homotopy on the atoms ``rows``; returns (active atoms, x_active, λ, R, reached, it)."""
+    tau = problem.ridge
+    c0 = problem.c0[rows]
+    bb = problem.bb
+    empty = np.zeros(0, dtype=np.int64)
+    if eps_sq is not None and bb <= eps_sq:
+        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
+    if target_sum is not None and target_sum <= 0:
+        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
+    if rows.size == 0:
+        return empty, np.zeros(0), 0.0, bb, False, 0
+    j0 = int(np.argmax(c0))
+    lam = float(c0[j0])
+    if lam <= lam_min:
+        return empty, np.zeros(0), lam, bb, False, 0
+    act: list[int] = [j0]  # positions in rows
+    cap = 16
+    buf = np.empty((rows.size, cap), order="F")  # Gram columns of the active atoms
+    buf[:, 0] = problem.columns(rows[[j0]], rows)[:, 0]
+    x = np.zeros(1)
+    c = c0.copy()  # c = c0 − (G + τI) x, kept in step with x
+    banned = -1
+    it = 0
+    reached = False
+    while True:
+        it += 1
+        k = len(act)
+        cols = buf[:, :k]
+        A = np.asarray(act)
+        G_SS = cols[A] + tau * np.eye(k)
+        try:
+            d = np.linalg.solve(G_SS, np.ones(k))
+        except np.linalg.LinAlgError:
+            d = np.linalg.lstsq(G_SS, np.ones(k), rcond=None)[0]
+        if it % 25 == 0:  # resynchronise against drift
+            c = c0 - cols @ x
+            c[A] -= tau * x
+        a = cols @ d
+        a[A] += tau * d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tj = (lam - c) / (1.0 - a)
+        tj[a >= 1.0 - 1e-12] = np.inf
+        tj[A] = np.inf
+        if banned >= 0:
+            tj[banned] = np.inf
+        np.maximum(tj, 0.0, out=tj)
+        j_join = int(np.argmin(tj))
+        t_join = float(tj[j_join])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            td = np.where(d < -_TINY, -x / d, np.inf)
+        k_drop = int(np.argmin(td))
+        t_drop = float(td[k_drop])
+        t_floor = lam - lam_min
+        t_stop = np.inf
+        if target_sum is not None:
+            s = float(d.sum())
+            t_stop = (target_sum - float(x.sum())) / s if s > _TINY else np.inf
+        elif eps_sq is not None:
+            Gd_SS = cols[A]
+            R0 = float(bb - 2.0 * c0[A] @ x + x @ Gd_SS @ x)
+            a1 = float(-c0[A] @ d + x @ Gd_SS @ d)
+            a2 = float(d @ Gd_SS @ d)
+            t_stop = _segment_stop_residual(R0, a1, a2, eps_sq)
+        t = min(t_join, t_drop, t_floor, t_stop)
+        x = np.maximum(x + t * d, 0.0)
+        c -= t * a
+        lam -= t
+        if t == t_stop:
+            reached = True
+            break
+        if t == t_floor or it >= max_iter:
+            break
+        banned = -1
+        if t == t_drop:
+            banned = act.pop(k_drop)
+            x = np.delete(x, k_drop)
+            buf[:, k_drop : k - 1] = buf[:, k_drop + 1 : k]
+            if not act:
+                break
+        else:
+            if k == cap:
+                cap *= 2
+                nb = np.empty((rows.size, cap), order="F")
+                nb[:, :k] = buf[:, :k]
+                buf = nb
+            act.append(j_join)
+            x = np.append(x, 0.0)
+            buf[:, k] = problem.columns(rows[[j_join]], rows)[:, 0]
+    cols = buf[:, : len(act)]
+    A = np.asarray(act, dtype=np.int64)
+    R = float(bb - 2.0 * c0[A] @ x + x @ cols[A] @ x) if A.size else bb
+    if it >= max_iter and not reached:
+        warnings.warn(
+            f"positive_homotopy: stopped after max_iter={max_iter} segments before its target",
+            ToleranceWarning,
+            stacklevel=3,
+        )
+    return rows[A], x, lam, R, reached, it
+
+
+def positive_homotopy(
+    problem: QuadProblem,
+    *,
+    target_sum: float | None = None,
+    target_residual: float | None = None,
+    lam_min: float | None = None,
+    screen: float = 0.3,
+    max_iter: int = 1000,
+) -> HomotopyResult:
+    """Follow the nonnegative Lasso path of ``problem`` to a stopping rule.
+
+    Parameters
+    ----------
+    problem : the quadratic data (Gram columns on demand)
+    target_sum : stop where ``1ᵀx = target_sum`` (Algorithm 1, step 1)
+    target_residual : stop where ``‖b − Ax‖ = target_residual`` (BPDN; Algorithm 1, step 3)
+    lam_min : lowest λ followed (default 0 for BPDN, −inf for ``target_sum``)
+    screen : first-round screening threshold θ as a share of ``max(Aᵀb)`` (0: no screening)
+    max_iter : most segments per round
+
+    Returns
+    -------
+    HomotopyResult
+    """
+    if (target_sum is None) == (target_residual is None):
+        raise ValueError("positive_homotopy: give exactly one of target_sum, target_residual")
+    floor = lam_min if lam_min is not None else (-np.inf if target_sum is not None else 0.0)
+    eps_sq = None if target_residual is None else float(target_residual) ** 2
+    c0 = problem.c0
+    n = problem.n_atoms
+    if n == 0:
+        return HomotopyResult(np.zeros(0), 0.0, problem.bb, False, 0, 0)
+    theta = screen * float(c0.max()) if screen > 0 else -np.inf
+    total = 0
+    while True:
+        rows = np.flatnonzero(c0 >= theta)
+        act, xa, lam, R, reached, it = _run(
+            problem, rows, target_sum=target_sum, eps_sq=eps_sq, lam_min=floor, max_iter=max_iter
+        )
+        total += it
+        if rows.size == n:
+            break
+        # certify the screened-out atoms: c_j ≤ c0_j ≤ λ means zero at the optimum
+        out = np.ones(n, dtype=bool)
+        out[rows] = False
+        risky = np.flatnonzero(out & (c0 > lam))
+        if risky.size == 0:
+            break
+        c = c0[risky] - (problem.columns(act, risky) @ xa if act.size else 0.0)
+        if float(np.max(c)) <= lam + 1e-9 * max(1.0, abs(lam)):
+            break
+        theta = min(lam, theta) - 0.5 * abs(theta)
+        if not np.isfinite(theta) or theta <= float(c0.min()):
+            theta = -np.inf
+    x = np.zeros(n)
+    x[act] = xa
+    return HomotopyResult(x, float(lam), float(R), bool(reached), total, int(rows.size))

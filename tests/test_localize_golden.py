@@ -1,0 +1,36 @@
+"""Golden test: the localizers on the shipped scene stay above measured recall/precision floors.
+
+Scene and model: ``tests/data/make_golden.py``. Measured (every 3rd frame scored): see the
+FLOORS comments; floors sit a few points below so that only a regression fails.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from rgbw_service.experiments.localization import score
+from rgbw_service.methods.registry import build
+from rgbw_service.recording.reader import Recording
+
+DATA = Path(__file__).parent / "data" / "golden_scene"
+
+FLOORS = {
+    # method: (recall floor, precision floor); measured 82/150 TP, 104 detections (R 0.547,
+    # P 0.788) for the cascade and 50/150, 52 (R 0.333, P 0.962) for asp
+    "cascade": (0.50, 0.74),
+    "asp": (0.30, 0.92),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", sorted(FLOORS))
+def test_golden_scene_floors(method: str) -> None:
+    rec = Recording(DATA / "recording")
+    loc = build(method, rec.site, DATA / "model.json")
+    tp, nd, nt = score(rec, loc, 3)
+    recall, precision = tp / nt, tp / max(nd, 1)
+    r_floor, p_floor = FLOORS[method]
+    assert recall >= r_floor, f"{method}: recall {recall:.3f} < floor {r_floor}"
+    assert precision >= p_floor, f"{method}: precision {precision:.3f} < floor {p_floor}"
