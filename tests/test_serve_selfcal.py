@@ -58,7 +58,7 @@ def test_refit_when_ready_and_the_model_is_handed_over() -> None:
         clock=lambda: now[0],
     )
     t = 10_000
-    for i in range(10):  # 10 samples in one cell: not ready
+    for _ in range(10):  # 10 samples in one cell: not ready
         t += 200
         sc.observe(_frame(t, ["d1"]), [PersonOut(1.5, 1.5)])
     assert not sc.ready and not sc.maybe_refit()
