@@ -8,6 +8,7 @@ import os
 import signal
 import socket
 import sys
+import tempfile
 import threading
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,8 +18,9 @@ import zenoh
 
 from rgbw_service.errors import RgbwError
 from rgbw_service.methods import registry
-from rgbw_service.serve.engine import LocalizerEngine
+from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper
 from rgbw_service.serve.node import ServeNode
+from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.serve.service import Service
 from rgbw_service.site.model import load_site
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
@@ -41,6 +43,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--method", default=DEFAULT_METHOD, help=f"localization method (default {DEFAULT_METHOD})"
     )
+    p.add_argument(
+        "--identity",
+        choices=("temporal", "hungarian", "greedy", "none"),
+        default="temporal",
+        help="device identity method on top of tracking (default temporal; none: detections only)",
+    )
+    p.add_argument(
+        "--no-self-calibration",
+        dest="self_calibration",
+        action="store_false",
+        help="do not refit the radio model live from single-person moments",
+    )
+    p.add_argument(
+        "--state-dir",
+        type=Path,
+        default=None,
+        help="where self-calibrated models are saved (default: a temporary directory)",
+    )
     p.add_argument("--camera", default=None, help="camera id (default: the site's first)")
     p.add_argument("--window-ms", type=int, default=DEFAULT_WINDOW_MS, help="RSS window, ms")
     p.add_argument(
@@ -60,14 +80,23 @@ def register(sub: Any) -> None:
 
 def build_service(args: argparse.Namespace, publisher: Any) -> Service:
     site = load_site(args.site)
-    localizer = registry.build(args.method, site, args.model)
+    registry.get(args.method)  # an unknown method is refused before anything starts
+    identity = None if args.identity == "none" else args.identity
+    engine = build_engine(site, method=args.method, model=args.model, identity=identity)
+    selfcal = None
+    if args.self_calibration and isinstance(engine, TrackingEngine):
+        state = args.state_dir or Path(tempfile.mkdtemp(prefix="rgbw-serve-"))
+        selfcal = SelfCalibration(
+            site, model_swapper(site, engine, method=args.method, directory=state)
+        )
     return Service(
         site,
-        LocalizerEngine(localizer),
+        engine,
         publisher,
         camera=args.camera,
         window_ms=args.window_ms,
         wait_ms=args.wait_ms,
+        selfcal=selfcal,
     )
 
 
@@ -84,11 +113,13 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         with ServeNode(session, service, ident=ident):
             service.start()
             log.warning(
-                "rgbw-serve %s: site %s, camera %s, method %s",
+                "rgbw-serve %s: site %s, camera %s, method %s, identity %s, self-calibration %s",
                 ident,
                 service.site.site,
                 service.camera.id,
                 args.method,
+                args.identity,
+                "on" if service.selfcal is not None else "off",
             )
             try:
                 stop.wait()

@@ -7,6 +7,8 @@
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -83,7 +85,7 @@ class TrackingEngine:
     ----------
     site : the site
     localizer : the localization method (detections per frame)
-    w : the W source shared with the localizer (a :class:`SharedW` around a ``WPipeline``)
+    w : the W source of the identity pipeline (a :class:`SharedW` around a ``WPipeline``)
     method : the identity method, ``"temporal"`` (ours, default), ``"hungarian"`` or
         ``"greedy"``
     """
@@ -97,8 +99,25 @@ class TrackingEngine:
         self.w = w
         self.method = method
         self.pipeline = IdentityPipeline(site, w, methods=(method,))  # type: ignore[arg-type]
+        self._pending: tuple[Localizer, Any] | None = None
+        self._lock = threading.Lock()
+        self.swaps = 0
+
+    def offer(self, localizer: Localizer, w_pipeline: Any) -> None:
+        """Hand over a localizer and a W pipeline built on a new radio model (from another
+        thread); they replace the current ones before the next frame, together."""
+        with self._lock:
+            self._pending = (localizer, w_pipeline)
+
+    def _install(self) -> None:
+        with self._lock:
+            pending, self._pending = self._pending, None
+        if pending is not None:
+            self.localizer, self.w.w = pending
+            self.swaps += 1
 
     def process(self, frame: FrameBundle) -> list[PersonOut]:
+        self._install()
         det = np.asarray(self.localizer.localize(frame), dtype=float).reshape(-1, 2)
         res = self.pipeline.step(frame, det)
         return [
@@ -123,11 +142,7 @@ def build_engine(
     identity: str | None = "temporal",
 ) -> LocalizerEngine | TrackingEngine:
     """The engine ``rgbw-serve`` runs: the localization ``method`` and, when a radio model is
-    given and ``identity`` is not None, tracking and device identity on top.
-
-    RGB-W localizers that run a radio pipeline share it with the identity pipeline (one W per
-    frame).
-    """
+    given and ``identity`` is not None, tracking and device identity on top."""
     from rgbw_service.methods import registry
     from rgbw_service.radio.model import load_model
     from rgbw_service.radio.pipeline import WPipeline
@@ -135,9 +150,27 @@ def build_engine(
     localizer = registry.build(method, site, model)
     if identity is None or model is None:
         return LocalizerEngine(localizer)
-    share = getattr(localizer, "share_w", None)
-    if share is not None:
-        shared: SharedW = share(SharedW)
-    else:
-        shared = SharedW(WPipeline(site, load_model(model, site)))
-    return TrackingEngine(site, localizer, shared, method=identity)
+    return TrackingEngine(
+        site, localizer, SharedW(WPipeline(site, load_model(model, site))), method=identity
+    )
+
+
+def model_swapper(
+    site: Site, engine: TrackingEngine, *, method: str, directory: Path
+) -> Callable[[Any], None]:
+    """The ``on_model`` of :class:`~rgbw_service.serve.selfcal.SelfCalibration`: save the
+    refitted model (``directory/selfcal-N.rgbw``, so it survives a restart), build the
+    localizer and W pipeline on it (in the refit thread), and offer them to the engine."""
+    from rgbw_service.methods import registry
+    from rgbw_service.radio.pipeline import WPipeline
+
+    count = [0]
+
+    def on_model(model: Any) -> None:
+        count[0] += 1
+        directory.mkdir(parents=True, exist_ok=True)
+        path = directory / f"selfcal-{count[0]}.rgbw"
+        model.save(path)
+        engine.offer(registry.build(method, site, path), WPipeline(site, model))
+
+    return on_model
