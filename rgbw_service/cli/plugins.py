@@ -11,6 +11,7 @@ import argparse
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 EXPERIMENT_MODULES: tuple[str, ...] = (
     "rgbw_service.experiments.radio",
@@ -55,3 +56,15 @@ def benches() -> dict[str, Entry]:
     for m in BENCH_MODULES:
         importlib.import_module(m)
     return dict(_BENCHES)
+
+
+def add_group(sub: Any, name: str, help_prefix: str, entries: dict[str, Entry]) -> None:
+    """Add ``rgbw NAME ENTRY`` parsers: one sub-command per registered entry."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        name, help=f"{help_prefix} (" + ", ".join(entries) + ")"
+    )
+    inner = p.add_subparsers(dest=name, metavar="NAME", required=True)
+    for e in entries.values():
+        q = inner.add_parser(e.name, help=e.help, description=e.help)
+        e.add_arguments(q)
+        q.set_defaults(func=e.run)
