@@ -40,6 +40,7 @@ def temporal_features(
     window_ms: int,
     fill: np.ndarray,
     r_max: float,
+    start: np.ndarray | None = None,
 ) -> np.ndarray:
     """Eq. 4 feature vectors of one device's sample sequence.
 
@@ -51,6 +52,8 @@ def temporal_features(
     window_ms : lags older than this relative to the current step count as missing
     fill : ndarray of shape (α,), the value that stands in for a missing radius
     r_max : radii are clipped to [0, r_max], metres
+    start : int ndarray of shape (n,), the row where row i's sequence begins (several devices'
+        sequences stacked; lags never reach before it); None: one sequence starting at row 0
 
     Returns
     -------
@@ -66,11 +69,14 @@ def temporal_features(
         raise InputError(f"fill: expected shape ({alpha},), got {fill.shape}")
     if lags < 1:
         raise InputError(f"lags: expected ≥ 1, got {lags}")
+    first = np.zeros(n, dtype=np.int64) if start is None else np.asarray(start, dtype=np.int64)
+    if first.shape != (n,):
+        raise InputError(f"start: expected shape ({n},), got {first.shape}")
     out = np.empty((n, 2 * alpha * lags))
     idx = np.arange(n)
     for k in range(lags):
         src = idx - k
-        ok = src >= 0
+        ok = src >= first
         srcc = np.where(ok, src, 0)
         ok &= (t - t[srcc]) <= window_ms
         vals = R[srcc]

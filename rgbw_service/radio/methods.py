@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -56,25 +56,65 @@ def pipeline_for(site: Site, model: RadioModel | None, step: Step) -> WPipeline:
     raise InputError(f"step: expected one of {', '.join(STEPS)}, got {step!r}")
 
 
+class WSource(Protocol):
+    """Anything that gives a frame's W (a :class:`WPipeline`, or a wrapper that computes each
+    frame's W once for several readers)."""
+
+    def process(self, frame: FrameBundle) -> FrameW: ...
+
+
 class WOnlyLocalizer:
     """Positions of the devices of each frame by one Fig. 8 step.
 
     ``positions(frame)`` gives device → (x, y); ``localize`` the points as an (k, 2) array.
+
+    Parameters
+    ----------
+    site, model, step : the site, its radio model and the Fig. 8 step
+    w_source : where the frames' W comes from; None: a pipeline of its own
+        (:func:`pipeline_for`). A service that also runs the identity pipeline passes one
+        shared source, configured as ``pipeline_for(site, model, step)``, so that W is
+        computed once per frame.
     """
 
-    def __init__(self, site: Site, model: RadioModel | None, step: Step = "full") -> None:
-        self.site, self.step = site, step
-        self.pipeline = pipeline_for(site, model, step)
+    def __init__(
+        self,
+        site: Site,
+        model: RadioModel | None,
+        step: Step = "full",
+        *,
+        w_source: WSource | None = None,
+    ) -> None:
+        self.site, self.step, self.model = site, step, model
+        if w_source is None:
+            w_source = pipeline_for(site, model, step)
+        self.w: WSource = w_source
+        self.pipeline = w_source if isinstance(w_source, WPipeline) else None
         g = site.ground
         self._box = (g.x_min, g.x_max, g.y_min, g.y_max)
         self.last: FrameW | None = None
 
     @property
     def counters(self) -> Mapping[str, int]:
-        return self.pipeline.counters
+        """The W pipeline's counters (a shared source's, when it keeps any)."""
+        if self.pipeline is not None:
+            return self.pipeline.counters
+        src: Any = self.w
+        while not hasattr(src, "counters") and hasattr(src, "w"):
+            src = src.w  # a wrapper such as the service's SharedW
+        return dict(getattr(src, "counters", {}))
+
+    def shares_w(self) -> bool:
+        """Whether this step's W is the one the identity pipeline reads (the full ring
+        pipeline, ``WPipeline(site, model)``), so that a service may compute it once."""
+        return self.step == "full" and self.model is not None
+
+    def with_w_source(self, w_source: WSource) -> WOnlyLocalizer:
+        """The same step, reading its W from ``w_source``."""
+        return WOnlyLocalizer(self.site, self.model, self.step, w_source=w_source)
 
     def positions(self, frame: FrameBundle) -> dict[str, tuple[float, float]]:
-        fw = self.pipeline.process(frame)
+        fw = self.w.process(frame)
         self.last = fw
         out: dict[str, tuple[float, float]] = {}
         trilat = self.step.endswith("trilateration")

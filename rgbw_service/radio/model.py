@@ -148,7 +148,8 @@ class RadioModel:
         """(B_l, B_h) of Eq. 5 for corrected radii of shape (n,), with B_l ≤ r̂ ≤ B_h.
 
         ``mode`` picks the regressors fitted on the readings that noise-detection mode keeps.
-        Each bound is at least ``min_half_width_m`` from r̂, and B_l ≥ 0.
+        Each bound is at least ``min_half_width_m`` from r̂, and B_l ≥ 0. A radius gets the
+        same bounds alone or in a batch (:meth:`RbfMachine.decision_rows`).
         """
         j = self.index(antenna)
         if mode not in self.bounds_:
@@ -158,12 +159,23 @@ class RadioModel:
         X = x[:, None]
         h = self.params.min_half_width_m
         # Eq. 5: B_l(r̂) < r̂ < B_h(r̂)
-        lo = np.maximum(np.minimum(lo_m.decision(X), x - h), 0.0)
-        hi = np.maximum(hi_m.decision(X), x + h)
+        lo = np.maximum(np.minimum(lo_m.decision_rows(X), x - h), 0.0)
+        hi = np.maximum(hi_m.decision_rows(X), x + h)
         return lo, hi
 
-    def features(self, t: np.ndarray, r_hat: np.ndarray, *, temporal: bool) -> np.ndarray:
-        """Eq. 4 features of one device's sequence (t (n,), r̂ (n, α)): shape (n, 2αL)."""
+    def features(
+        self,
+        t: np.ndarray,
+        r_hat: np.ndarray,
+        *,
+        temporal: bool,
+        start: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Eq. 4 features of one device's sequence (t (n,), r̂ (n, α)): shape (n, 2αL).
+
+        ``start`` (int ndarray of shape (n,)) stacks several devices' sequences: row i's
+        sequence begins at row ``start[i]`` (see :func:`temporal_features`).
+        """
         self._fitted()
         return temporal_features(
             t,
@@ -172,13 +184,17 @@ class RadioModel:
             window_ms=self.params.window_ms,
             fill=self.fill_,
             r_max=self.r_max_,
+            start=start,
         )
 
     def noise_scores(self, X: np.ndarray, *, temporal: bool) -> np.ndarray:
-        """SVM decision values (n, α) of feature rows X; > 0 means "noisy" (y = 1)."""
+        """SVM decision values (n, α) of feature rows X; > 0 means "noisy" (y = 1).
+
+        A row gets the same scores alone or in a batch (:meth:`RbfMachine.decision_rows`).
+        """
         self._fitted()
         machines = self.noise_["temporal" if temporal else "current"]
-        return np.column_stack([m.decision(X) for m in machines])
+        return np.column_stack([m.decision_rows(X) for m in machines])
 
     # -- fitting ------------------------------------------------------------------------------
     def fit(self, site: Site, samples: LabelledSamples) -> RadioModel:

@@ -13,11 +13,20 @@ position). Each remaining antenna gives a ring [B_l(r̂), B_h(r̂)] (Eq. 5); the
 is the sum of its rings, the frame's W image the sum over devices (Eq. 7), and the device's
 position the weighted centre of mass of its ring intersection (footnote 1) when at least two
 rings are left.
+
+Cost (docs/radio.md, "Performance"): the work of a frame is batched over devices. The new
+readings of all devices are scored in one call per antenna, the medians of all changed devices
+come from one sort, the bounds of all their rings from one call per antenna, and their rings
+are drawn together. A device whose window holds the same readings as at the previous frame
+keeps its previous :class:`DeviceW` (same rings, image and position). The SVM/SVR functions
+give a reading the same value alone or in a batch (:meth:`RbfMachine.decision_rows`), so the
+output is the one of scoring device by device (``tests/test_radio_equivalence.py``).
 """
 
 from __future__ import annotations
 
 import logging
+from bisect import bisect_right
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -85,10 +94,41 @@ class FrameW:
 
 @dataclass
 class _DeviceState:
+    """What :class:`WPipeline` keeps of one device.
+
+    ``t``, ``r``, ``score`` are the readings not yet out of the window, in time order: times
+    (k,), corrected radii (k, α) and SVM decision values (k, α); ``base`` is the serial number
+    of row 0 (rows are numbered from the device's first reading on, so that a window's rows
+    are named by a pair of serials). ``hist_t``, ``hist_r`` are the last L−1 readings of Eq. 4
+    (times, and radii rows of shape (α,)). ``key`` names the rows of ``cached``, the device's
+    last answer, and ``note`` the counter it added.
+    """
+
+    n_antennas: int
     last_t: int = -(2**62)
-    hist_t: list[int] = field(default_factory=list)  # last L−1 samples, for Eq. 4
+    hist_t: list[int] = field(default_factory=list)
     hist_r: list[np.ndarray] = field(default_factory=list)
-    recent: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)  # t, r, score
+    t: list[int] = field(default_factory=list)
+    r: np.ndarray = field(init=False)
+    score: np.ndarray = field(init=False)
+    base: int = 0
+    key: tuple[int, int] | None = None
+    cached: DeviceW | None = None
+    note: str | None = None
+
+    def __post_init__(self) -> None:
+        self.r = np.zeros((0, self.n_antennas))
+        self.score = np.zeros((0, self.n_antennas))
+
+    def window(self, t: int, window_ms: int) -> int:
+        """Drop the readings at or before ``t − window_ms``; the number of rows at or before
+        ``t`` (the window (t − window, t] is rows [0, that))."""
+        lo = bisect_right(self.t, t - window_ms)
+        if lo:
+            self.t = self.t[lo:]
+            self.r, self.score = self.r[lo:], self.score[lo:]
+            self.base += lo
+        return bisect_right(self.t, t)
 
 
 class WPipeline:
@@ -154,6 +194,8 @@ class WPipeline:
         self._lags = model.params.lags_of(temporal) if model is not None else 1
         self._state: dict[str, _DeviceState] = {}
         self._counters: Counter[str] = Counter()
+        self._total = np.zeros(self.grid.shape, dtype=np.int32)  # Σ of ``_summed`` images
+        self._summed: dict[str, np.ndarray] = {}
 
     @property
     def counters(self) -> Mapping[str, int]:
@@ -161,105 +203,221 @@ class WPipeline:
         return dict(self._counters)
 
     # -- per sample ---------------------------------------------------------------------------
-    def _ingest(self, device: str, samples: list[RssSample]) -> None:
-        st = self._state.setdefault(device, _DeviceState())
-        new = [s for s in samples if s.t > st.last_t]
-        if not new:
-            return
-        st.last_t = new[-1].t
-        kept = [k for s in new if (k := clean_sample(s, self.antennas, self._counters))]
-        if not kept:
-            return
-        rss = rss_matrix(kept, self.antennas)
+    def _ingest(self, batch: list[tuple[_DeviceState, list[RssSample]]]) -> None:
+        """Radii (Eq. 3, §3.1) and SVM scores (Eq. 4, §3.2) of the new clean samples of
+        several devices at once; appends them to each device's state."""
+        rows = [s for _, kept in batch for s in kept]
+        rss = rss_matrix(rows, self.antennas)
         r = closed_form_radius(rss, self._rss0, self._beta)  # Eq. 3
         if self.correction:
             assert self.model is not None
             r = self.model.correct_all(r)  # §3.1
-        t = np.array([s.t for s in kept], dtype=np.int64)
+        t = np.array([s.t for s in rows], dtype=np.int64)
         score = np.full_like(r, -np.inf)  # SVM decision value, > 0: noisy
         if self.noise_detection:
             assert self.model is not None
-            ht = np.concatenate([np.array(st.hist_t, dtype=np.int64), t])
-            hr = np.vstack([*st.hist_r, r]) if st.hist_r else r
-            X = self.model.features(ht, hr, temporal=self.temporal)[-len(kept) :]  # Eq. 4
+            # every device's last L−1 readings, then its new ones; one stacked sequence each
+            seq_t: list[np.ndarray] = []
+            seq_r: list[np.ndarray] = []
+            start: list[np.ndarray] = []
+            take: list[np.ndarray] = []
+            at = off = 0
+            for st, kept in batch:
+                h, k = len(st.hist_t), len(kept)
+                seq_t += [np.array(st.hist_t, dtype=np.int64), t[at : at + k]]
+                seq_r += [*st.hist_r, r[at : at + k]]
+                start.append(np.full(h + k, off, dtype=np.int64))
+                take.append(np.arange(off + h, off + h + k))
+                at, off = at + k, off + h + k
+            ht, hr = np.concatenate(seq_t), np.vstack(seq_r)
+            X = self.model.features(  # Eq. 4
+                ht, hr, temporal=self.temporal, start=np.concatenate(start)
+            )[np.concatenate(take)]
             score = self.model.noise_scores(X, temporal=self.temporal)  # §3.2
         keep = self._lags - 1
-        if keep > 0:
-            st.hist_t = (st.hist_t + t.tolist())[-keep:]
-            st.hist_r = (st.hist_r + list(r))[-keep:]
-        for i in range(len(kept)):
-            st.recent.append((int(t[i]), r[i], score[i]))
+        at = 0
+        for st, kept in batch:
+            k = len(kept)
+            tk, rk = t[at : at + k], r[at : at + k]
+            if keep > 0:
+                st.hist_t = (st.hist_t + tk.tolist())[-keep:]
+                st.hist_r = (st.hist_r + list(rk))[-keep:]
+            st.t = st.t + tk.tolist()
+            st.r = np.vstack([st.r, rk])
+            st.score = np.vstack([st.score, score[at : at + k]])
+            at += k
 
     # -- per frame ----------------------------------------------------------------------------
-    def _radii(self, st: _DeviceState, t: int) -> np.ndarray:
-        """One radius per antenna (NaN: none clean) from the readings in (t − window, t]."""
-        st.recent = [e for e in st.recent if e[0] > t - self.window_ms]
-        rows = [e for e in st.recent if e[0] <= t]
-        out = np.full(len(self.antennas), np.nan)
-        if not rows:
-            return out
-        R = np.array([e[1] for e in rows])
-        S = np.where(np.isfinite(R), np.array([e[2] for e in rows]), np.inf)
-        clean = self.threshold >= S
-        if self.fallback and np.count_nonzero(clean.any(axis=0)) < MIN_RINGS:
-            # Too few clean antennas: also trust the least suspicious readings of the
-            # antennas with the lowest noise score, until MIN_RINGS antennas are left.
-            best = S.min(axis=0)
-            for j in np.argsort(best, kind="stable"):
-                if np.count_nonzero(clean.any(axis=0)) >= MIN_RINGS or not np.isfinite(best[j]):
-                    break
-                clean[:, j] |= S[:, j] == best[j]
+    def _radii(self, states: list[tuple[_DeviceState, int]]) -> np.ndarray:
+        """One radius per antenna per device (NaN: none clean) from the first ``n`` readings
+        of each (state, n): ndarray of shape (n_devices, α)."""
+        D, A = len(states), len(self.antennas)
+        kmax = max((n for _, n in states), default=0)
+        if kmax == 0:
+            return np.full((D, A), np.nan)
+        R = np.full((D, kmax, A), np.nan)
+        S = np.full((D, kmax, A), np.inf)
+        for i, (st, n) in enumerate(states):
+            R[i, :n], S[i, :n] = st.r[:n], st.score[:n]
+        S = np.where(np.isfinite(R), S, np.inf)
+        clean = self.threshold >= S  # (D, k, α)
+        if self.fallback:
+            for d in np.flatnonzero(np.count_nonzero(clean.any(axis=1), axis=1) < MIN_RINGS):
+                if states[d][1] == 0:
+                    continue
+                # Too few clean antennas: also trust the least suspicious readings of the
+                # antennas with the lowest noise score, until MIN_RINGS antennas are left.
+                c, Si = clean[d], S[d]
+                best = Si.min(axis=0)
+                for j in np.argsort(best, kind="stable"):
+                    if np.count_nonzero(c.any(axis=0)) >= MIN_RINGS or not np.isfinite(best[j]):
+                        break
+                    c[:, j] |= Si[:, j] == best[j]
+        count = clean.sum(axis=1)  # (D, α)
+        if self.aggregate == "latest":
+            last = kmax - 1 - np.argmax(clean[:, ::-1, :], axis=1)
+            out = np.take_along_axis(R, last[:, None, :], axis=1)[:, 0, :]
+        else:
+            # median of the clean readings: the middle one, or the mean of the two middle ones
+            V = np.sort(np.where(clean, R, np.nan), axis=1)  # NaN last
+            lo = np.take_along_axis(V, np.maximum(count - 1, 0)[:, None, :] // 2, axis=1)[:, 0]
+            hi = np.take_along_axis(V, (count // 2)[:, None, :], axis=1)[:, 0]
+            out = np.where(count % 2 == 1, lo, (lo + hi) / 2)
+        return np.where(count > 0, out, np.nan)
+
+    def _bounds(self, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """[B_l, B_h] of every finite radius (Eq. 5; NaN elsewhere), one call per antenna:
+        two ndarrays of the shape of ``radii`` (n_devices, α)."""
+        lo = np.full(radii.shape, np.nan)
+        hi = np.full(radii.shape, np.nan)
+        for j, a in enumerate(self.antennas):
+            ok = np.flatnonzero(np.isfinite(radii[:, j]))
+            if not ok.size:
+                continue
+            r = radii[ok, j]
+            if self.model is not None and self.correction:
+                lo[ok, j], hi[ok, j] = self.model.bounds(a, r, self.mode)  # Eq. 5
+            else:
+                lo[ok, j] = np.maximum(r - FIXED_HALF_WIDTH_M, 0.0)
+                hi[ok, j] = r + FIXED_HALF_WIDTH_M
+        return lo, hi
+
+    def _images(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Ring images of devices with bounds (n_devices, α) (NaN: no ring), as
+        :meth:`RingRasterizer.device_image` draws them: uint8 ndarray (n_devices, ny, nx)."""
+        D = lo.shape[0]
+        out = np.zeros((D, *self.grid.shape), dtype=np.uint8)
+        w = self.rasterizer.min_width
+        # The distance maps are float32. The fitted bounds are compared at float32 (they reach
+        # the rasterizer as Python floats), the fixed-width ones at float64 (numpy scalars).
+        cmp = np.float32 if self.model is not None and self.correction else np.float64
         for j in range(len(self.antennas)):
-            vals = R[clean[:, j], j]
-            if vals.size:
-                out[j] = vals[-1] if self.aggregate == "latest" else float(np.median(vals))
+            ok = np.flatnonzero(np.isfinite(lo[:, j]))
+            if not ok.size:
+                continue
+            a, b = lo[ok, j], hi[ok, j]
+            # rings narrower than the grid step are widened about their middle
+            mid = 0.5 * (a + b)
+            narrow = b - a < w
+            a = np.where(narrow, np.maximum(mid - w / 2, 0.0), a).astype(cmp)
+            b = np.where(narrow, mid + w / 2, b).astype(cmp)
+            d = self.rasterizer.distance_map(float(self._axy[j, 0]), float(self._axy[j, 1]))
+            out[ok] += (d >= a[:, None, None]) & (d <= b[:, None, None])
+        out.setflags(write=False)
         return out
 
-    def _rings(self, radii: np.ndarray) -> tuple[Ring, ...]:
-        rings = []
-        for j, a in enumerate(self.antennas):
-            r = radii[j]
-            if not np.isfinite(r):
-                continue
-            if self.model is not None and self.correction:
-                lo_a, hi_a = self.model.bounds(a, np.array([r]), self.mode)  # Eq. 5
-                lo, hi = float(lo_a[0]), float(hi_a[0])
+    def _devices(self, todo: list[tuple[str, _DeviceState, int]]) -> list[DeviceW]:
+        """The W data of devices whose windows are the first ``n`` rows of their states."""
+        radii = self._radii([(st, n) for _, st, n in todo])
+        lo, hi = self._bounds(radii)
+        images = self._images(lo, hi)
+        out = []
+        for i, (dev, st, _) in enumerate(todo):
+            rings = tuple(
+                Ring(
+                    a,
+                    float(self._axy[j, 0]),
+                    float(self._axy[j, 1]),
+                    float(lo[i, j]),
+                    float(hi[i, j]),
+                )
+                for j, a in enumerate(self.antennas)
+                if np.isfinite(lo[i, j])
+            )
+            pos: tuple[float, float] | None = None
+            err: float | None = None
+            note: str | None = None
+            if len(rings) < MIN_RINGS:
+                note = f"device-frame: fewer than {MIN_RINGS} clean rings"
             else:
-                lo, hi = max(r - FIXED_HALF_WIDTH_M, 0.0), r + FIXED_HALF_WIDTH_M
-            rings.append(Ring(a, float(self._axy[j, 0]), float(self._axy[j, 1]), lo, hi))
-        return tuple(rings)
+                found = center_of_mass_spread(self.grid, images[i], levels=self.levels)
+                if found is None:
+                    note = "device-frame: rings do not intersect"
+                else:
+                    pos, err = found
+            named = {
+                a: float(radii[i, j])
+                for j, a in enumerate(self.antennas)
+                if np.isfinite(radii[i, j])
+            }
+            st.cached, st.note = DeviceW(dev, rings, images[i], pos, err, named), note
+            out.append(st.cached)
+        return out
+
+    def _frame_devices(self, devices: list[str], t: int) -> tuple[DeviceW, ...]:
+        """The W data of known devices at time ``t``, reusing a device's last answer when its
+        window holds the same readings."""
+        todo: list[tuple[str, _DeviceState, int]] = []
+        for dev in devices:
+            st = self._state.setdefault(dev, _DeviceState(len(self.antennas)))
+            n = st.window(t, self.window_ms)
+            key = (st.base, st.base + n)
+            if st.key != key or st.cached is None:
+                st.key = key
+                todo.append((dev, st, n))
+        if todo:
+            self._devices(todo)
+        out = []
+        for dev in devices:
+            st = self._state[dev]
+            assert st.cached is not None
+            if st.note is not None:
+                self._counters[st.note] += 1
+            out.append(st.cached)
+        return tuple(out)
 
     def device(self, device: str, t: int) -> DeviceW:
         """The W data of a known device at time ``t`` (after its samples were ingested)."""
-        st = self._state.get(device, _DeviceState())
-        radii = self._radii(st, t)
-        rings = self._rings(radii)
-        image = self.rasterizer.device_image(rings)
-        pos: tuple[float, float] | None = None
-        err: float | None = None
-        if len(rings) < MIN_RINGS:
-            self._counters[f"device-frame: fewer than {MIN_RINGS} clean rings"] += 1
-        else:
-            found = center_of_mass_spread(self.grid, image, levels=self.levels)
-            if found is None:
-                self._counters["device-frame: rings do not intersect"] += 1
-            else:
-                pos, err = found
-        named = {a: float(radii[j]) for j, a in enumerate(self.antennas) if np.isfinite(radii[j])}
-        return DeviceW(device, rings, image, pos, err, named)
+        return self._frame_devices([device], t)[0]
 
     def process(self, frame: FrameBundle) -> FrameW:
         """The W data of one frame (frames must come in time order)."""
         by_dev: dict[str, list[RssSample]] = {}
         for s in frame.rss:
             by_dev.setdefault(s.device, []).append(s)
+        batch: list[tuple[_DeviceState, list[RssSample]]] = []
         for dev, samples in by_dev.items():
-            self._ingest(dev, sorted(samples, key=lambda s: s.t))
-        devices = tuple(self.device(dev, frame.t) for dev in sorted(by_dev))
-        image = np.zeros(self.grid.shape, dtype=np.float32)
-        for d in devices:
-            image += d.image  # Eq. 7: W = Σ_devices ring images
-        stale = [k for k, st in self._state.items() if st.last_t < frame.t - FORGET_MS]
-        for k in stale:
-            del self._state[k]
-        return FrameW(frame.t, devices, image)
+            st = self._state.setdefault(dev, _DeviceState(len(self.antennas)))
+            new = [s for s in sorted(samples, key=lambda s: s.t) if s.t > st.last_t]
+            if not new:
+                continue
+            st.last_t = new[-1].t
+            kept = [k for s in new if (k := clean_sample(s, self.antennas, self._counters))]
+            if kept:
+                batch.append((st, kept))
+        if batch:
+            self._ingest(batch)
+        devices = self._frame_devices(sorted(by_dev), frame.t)
+        # Eq. 7: W = Σ_devices ring images (integer counts: kept as a running sum)
+        now = {d.device: d.image for d in devices}
+        for dev, img in self._summed.items():
+            if now.get(dev) is not img:
+                self._total -= img
+        for dev, img in now.items():
+            if self._summed.get(dev) is not img:
+                self._total += img
+        self._summed = now
+        stale = [dev for dev, st in self._state.items() if st.last_t < frame.t - FORGET_MS]
+        for dev in stale:
+            del self._state[dev]
+        return FrameW(frame.t, devices, self._total.astype(np.float32))

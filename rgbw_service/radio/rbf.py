@@ -12,6 +12,7 @@ with support vectors s_i, dual coefficients c_i and intercept b. For a binary ``
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -75,6 +76,52 @@ class RbfMachine:
         d2 = (Z * Z).sum(1)[:, None] + (self.support**2).sum(1)[None, :] - 2.0 * Z @ self.support.T
         K = np.exp(-self.gamma * np.maximum(d2, 0.0))
         return np.asarray(K @ self.coef + self.intercept)
+
+    def decision_rows(self, X: np.ndarray) -> np.ndarray:
+        """f(x) for each row of ``X``, computed so that a row's value does not depend on the
+        other rows.
+
+        :meth:`decision` lets BLAS choose its kernel by the batch's shape, so the last bits of
+        a row differ between scoring it alone and in a batch. Here every row goes through the
+        same sequence of floating-point operations (the cross products feature by feature,
+        the kernel sum by numpy's row-wise reduction): the streaming pipeline can batch the
+        readings of many devices and still give each reading the value it would get alone.
+        Slower than :meth:`decision` for large batches of many features.
+
+        Parameters
+        ----------
+        X : ndarray of shape (n, d)
+
+        Returns
+        -------
+        ndarray of shape (n,)
+        """
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self.n_features:
+            raise InputError(f"X: expected shape (n, {self.n_features}), got {X.shape}")
+        if self.support.shape[0] == 0:
+            return np.full(X.shape[0], self.intercept)
+        Z = (X - self.mean) / self.scale
+        St = self._support_t
+        # z·s = Σ_k z_k s_k, accumulated feature by feature (elementwise: no kernel choice)
+        cross = np.multiply.outer(Z[:, 0], St[0])
+        term = np.empty_like(cross)
+        for k in range(1, self.n_features):
+            cross += np.multiply(Z[:, k, None], St[k], out=term)
+        # ‖z − s‖² = ‖z‖² + ‖s‖² − 2 z·s
+        d2 = (Z * Z).sum(1)[:, None] + self._support_sq[None, :] - 2.0 * cross
+        K = np.exp(-self.gamma * np.maximum(d2, 0.0))
+        return np.asarray((K * self.coef).sum(axis=1) + self.intercept)
+
+    @functools.cached_property
+    def _support_t(self) -> np.ndarray:
+        """The support vectors as rows of features: ndarray of shape (d, m), C order."""
+        return np.ascontiguousarray(self.support.T)
+
+    @functools.cached_property
+    def _support_sq(self) -> np.ndarray:
+        """‖s_i‖²: ndarray of shape (m,)."""
+        return np.asarray((self.support**2).sum(1))
 
     @staticmethod
     def constant(value: float, n_features: int) -> RbfMachine:

@@ -23,7 +23,7 @@ import numpy as np
 
 from rgbw_service.evaluation.radius import DEFAULT_BINS_M, binned_error_stats, error_stats
 from rgbw_service.evaluation.runner import iter_frames, paired_truth
-from rgbw_service.radio.methods import STEPS, Step, WOnlyLocalizer
+from rgbw_service.radio.methods import STEPS, Step, WOnlyLocalizer, pipeline_for
 from rgbw_service.radio.model import RadioModel
 from rgbw_service.radio.pipeline import NOISE_THRESHOLD
 from rgbw_service.radio.samples import LabelledSamples, device_sequences
@@ -114,8 +114,9 @@ def fig8_numbers(
     for rec in recordings:
         frames: list[tuple[FrameBundle, TruthFrame]] = list(paired_truth(iter_frames(rec), rec))
         for step in steps:
-            loc = WOnlyLocalizer(rec.site, model, step)
-            loc.pipeline.levels = levels
+            w = pipeline_for(rec.site, model, step)
+            w.levels = levels
+            loc = WOnlyLocalizer(rec.site, model, step, w_source=w)
             for fb, tf in frames:
                 pos = loc.positions(fb)
                 truth = _truth_of(tf)

@@ -134,6 +134,16 @@ class TrackingEngine:
         ]
 
 
+def _sharing_w(localizer: Localizer, w: SharedW) -> Localizer:
+    """``localizer`` reading its W from ``w`` when it can (a W-only localizer of the full ring
+    pipeline: ``shares_w()`` and ``with_w_source(w)``), else ``localizer`` itself."""
+    shares = getattr(localizer, "shares_w", None)
+    if callable(shares) and shares():
+        shared: Localizer = localizer.with_w_source(w)  # type: ignore[attr-defined]
+        return shared
+    return localizer
+
+
 def build_engine(
     site: Site,
     *,
@@ -142,7 +152,10 @@ def build_engine(
     identity: str | None = "temporal",
 ) -> LocalizerEngine | TrackingEngine:
     """The engine ``rgbw-serve`` runs: the localization ``method`` and, when a radio model is
-    given and ``identity`` is not None, tracking and device identity on top."""
+    given and ``identity`` is not None, tracking and device identity on top.
+
+    A W-only localizer of the full ring pipeline (``ring-only``) and the identity pipeline read
+    one :class:`SharedW`: each frame's W is computed once."""
     from rgbw_service.methods import registry
     from rgbw_service.radio.model import load_model
     from rgbw_service.radio.pipeline import WPipeline
@@ -150,9 +163,8 @@ def build_engine(
     localizer = registry.build(method, site, model)
     if identity is None or model is None:
         return LocalizerEngine(localizer)
-    return TrackingEngine(
-        site, localizer, SharedW(WPipeline(site, load_model(model, site))), method=identity
-    )
+    shared = SharedW(WPipeline(site, load_model(model, site)))
+    return TrackingEngine(site, _sharing_w(localizer, shared), shared, method=identity)
 
 
 def model_swapper(
@@ -160,7 +172,10 @@ def model_swapper(
 ) -> Callable[[Any], None]:
     """The ``on_model`` of :class:`~rgbw_service.serve.selfcal.SelfCalibration`: save the
     refitted model (``directory/selfcal-N.rgbw``, so it survives a restart), build the
-    localizer and W pipeline on it (in the refit thread), and offer them to the engine."""
+    localizer and W pipeline on it (in the refit thread), and offer them to the engine.
+
+    A localizer that shares the engine's W reads the engine's :class:`SharedW`, whose pipeline
+    the engine replaces by the new one when it installs the pair: both swap together."""
     from rgbw_service.methods import registry
     from rgbw_service.radio.pipeline import WPipeline
 
@@ -171,6 +186,7 @@ def model_swapper(
         directory.mkdir(parents=True, exist_ok=True)
         path = directory / f"selfcal-{count[0]}.rgbw"
         model.save(path)
-        engine.offer(registry.build(method, site, path), WPipeline(site, model))
+        localizer = _sharing_w(registry.build(method, site, path), engine.w)
+        engine.offer(localizer, WPipeline(site, model))
 
     return on_model

@@ -173,12 +173,18 @@ class TrackletSegmenter:
         gated = np.asarray(association.gated, dtype=bool)[rows]
         groups = conflict_groups(ids, gated)
         previous = {tid: tl.id for tid, tl in self._open.items()}
+        # Links are immutable: one object per (tracklet, kind) and frame, shared by all the
+        # new tracklets that name it (a crowd re-segments ~100 tracks × ~100 links at once;
+        # allocating each would cost time and, worse, trigger garbage-collector passes)
+        switch = {tid: Link(k, "switch") for tid, k in previous.items()}
+        rebirth: tuple[Link, ...] | None = None
         started: list[Tracklet] = []
         for tid in ids:
             new_group = groups[tid]
             if tid not in self._open:  # newly confirmed
-                links = [Link(e.id, "rebirth") for e in self._ended]
-                started.append(self._new(tid, t, links))
+                if rebirth is None:
+                    rebirth = tuple(Link(e.id, "rebirth") for e in self._ended)
+                started.append(self._new(tid, t, rebirth))
                 self._group[tid] = new_group
                 continue
             old_group = self._group.get(tid, frozenset((tid,)))
@@ -186,7 +192,7 @@ class TrackletSegmenter:
                 continue
             others = (old_group | new_group) - {tid, -1}
             links = [Link(previous[tid], "continue")]
-            links += [Link(previous[o], "switch") for o in sorted(others) if o in previous]
+            links += [switch[o] for o in sorted(others) if o in switch]
             old = self._open[tid]
             old.end = t
             ended.append(old.id)

@@ -63,7 +63,7 @@ from rgbw_service.radio.rings import Ring
 from rgbw_service.site.model import Site
 from rgbw_service.track.identity.base import DeviceAssignment, WObservation
 from rgbw_service.track.tracker import TrackState
-from rgbw_service.track.tracklets import TrackletEvents
+from rgbw_service.track.tracklets import Tracklet, TrackletEvents
 
 _BIG = 1e9
 _LOG2PI = float(np.log(2.0 * np.pi))
@@ -126,21 +126,6 @@ class TemporalParams:
                 raise InputError(f"{name}: expected a value in (0, 1), got {getattr(self, name)}")
 
 
-@dataclass
-class ChainState:
-    """A device's evidence on one tracklet: ``score`` (nats), and the per-antenna filter of θ:
-    ``m`` of shape (n_antennas, 2), ``P`` of shape (n_antennas, 2, 2), last update ``t``."""
-
-    score: float
-    m: np.ndarray
-    P: np.ndarray
-    t: int
-
-    def copy(self, score: float) -> ChainState:
-        """A successor's state; the arrays are shared (they are replaced, never written)."""
-        return ChainState(score, self.m, self.P, self.t)
-
-
 class TemporalIdentity:
     """Accumulates ring evidence per (device, tracklet) and assigns devices to tracks.
 
@@ -152,7 +137,22 @@ class TemporalIdentity:
 
     Call, per frame and in this order: :meth:`on_tracklets` with the tracker's events,
     :meth:`observe` with the devices that have a new RSS sample, :meth:`assign`.
+
+    The chain states live in arrays with one row per device and one column per tracklet
+    (a column is reused once its tracklet is forgotten): the score S (D, K), the filter's
+    mean m (D, K, A, 2) and covariance P (D, K, A, 2, 2), the last update time (D, K) and
+    whether the state exists (D, K). S is 0 where there is no state; column 0 never holds
+    one and keeps the prior (m₀, P₀) that fresh states are copied from. Each step works on
+    whole rows or columns, so its cost grows with devices × tracklets as array operations,
+    not as Python loops.
     """
+
+    _score: np.ndarray
+    _m: np.ndarray
+    _P: np.ndarray
+    _t: np.ndarray
+    _has: np.ndarray
+    _last_t: np.ndarray
 
     def __init__(
         self,
@@ -169,7 +169,10 @@ class TemporalIdentity:
         n = len(self._ant)
         self._m0 = np.tile([self._L, p.prior_slope], (n, 1))
         self._P0 = np.tile(np.diag([p.prior_offset_sd**2, p.prior_slope_sd**2]), (n, 1, 1))
-        self._S: dict[str, dict[int, ChainState]] = {}  # device → tracklet → state
+        self._row: dict[str, int] = {}  # device → row
+        self._col: dict[int, int] = {}  # tracklet → column
+        self._free: list[int] = []  # columns of forgotten tracklets
+        self._alloc(8, 16)
         self._last: dict[str, int] = {}
         self._first: dict[str, int] = {}
         self._died: dict[int, int] = {}  # tracklet → UNIX ms it died
@@ -181,27 +184,51 @@ class TemporalIdentity:
         half = 0.5 * float(np.hypot(g.x_max - g.x_min, g.y_max - g.y_min))
         return cls({a.id: (a.x, a.y) for a in site.antennas}, half, params)
 
-    def _fresh(self, t: int) -> ChainState:
-        return ChainState(0.0, self._m0.copy(), self._P0.copy(), t)
+    # -- state arrays ----------------------------------------------------------------------------
+    def _alloc(self, rows: int, cols: int) -> None:
+        """(Re)allocate the state arrays for ``rows`` devices × ``cols`` tracklets, keeping
+        what they hold."""
+        A = len(self._ant)
+        old: np.ndarray | None = getattr(self, "_has", None)
+        score = np.zeros((rows, cols), order="F")  # see _start_batch
+        m = np.zeros((rows, cols, A, 2))
+        P = np.zeros((rows, cols, A, 2, 2))
+        t = np.zeros((rows, cols), dtype=np.int64)
+        has = np.zeros((rows, cols), dtype=bool)
+        last = np.zeros(rows, dtype=np.int64)
+        if old is not None:
+            r, c = old.shape
+            score[:r, :c], m[:r, :c], P[:r, :c] = self._score, self._m, self._P
+            t[:r, :c], has[:r, :c], last[:r] = self._t, self._has, self._last_t
+        m[:, 0], P[:, 0] = self._m0, self._P0  # column 0: no state, the prior of a fresh one
+        self._score, self._m, self._P, self._t, self._has = score, m, P, t, has
+        self._last_t = last  # row → last time heard (the ``t`` of a fresh chain)
+
+    def _device_row(self, device: str) -> int:
+        row = self._row.get(device)
+        if row is None:
+            row = self._row[device] = len(self._row)
+            if row >= self._has.shape[0]:
+                self._alloc(2 * self._has.shape[0], self._has.shape[1])
+        return row
+
+    def _tracklet_col(self, tracklet: int) -> int:
+        col = self._col.get(tracklet)
+        if col is None:
+            if self._free:
+                col = self._free.pop()
+            else:
+                col = len(self._col) + 1  # column 0 stays empty (no state, score 0)
+                if col >= self._has.shape[1]:
+                    self._alloc(self._has.shape[0], 2 * self._has.shape[1])
+            self._col[tracklet] = col
+        return col
 
     # -- chains ----------------------------------------------------------------------------------
     def on_tracklets(self, events: TrackletEvents) -> None:
         """Start the states of new tracklets from their predecessors (see *Chains*)."""
-        p = self.params
-        cost = {"continue": 0.0, "switch": p.switch_penalty, "rebirth": p.rebirth_penalty}
-        for dev, chains in self._S.items():
-            for tl in events.started:
-                best: ChainState | None = None
-                if not tl.links or tl.links[0].kind == "rebirth":
-                    best = self._fresh(self._last[dev])
-                for link in tl.links:
-                    prev = chains.get(link.tracklet)
-                    if prev is None:
-                        prev = self._fresh(self._last[dev])
-                    score = prev.score - cost[link.kind]
-                    if best is None or score > best.score:
-                        best = prev.copy(score)
-                chains[tl.id] = best if best is not None else self._fresh(self._last[dev])
+        if self._row and events.started:
+            self._start(events.started)
         # a tracklet cut at a sensitive moment is needed only by the successors just started;
         # one that died is kept while a newcomer may still continue it (rebirth)
         died = set(events.died)
@@ -215,11 +242,59 @@ class TemporalIdentity:
         if cut:
             self.forget_ids(cut)
 
+    def _start(self, started: Sequence[Tracklet]) -> None:
+        """Every device's state on the new tracklets: the best of each one's candidates.
+
+        Candidates, in order: a fresh start (when there are no links, or a rebirth first),
+        then the links; the first best one wins, a later one only when strictly better. All
+        tracklets are started at once unless one links to another started in the same frame
+        (then one after the other, as that link must see its predecessor's new state).
+        """
+        ids = {tl.id for tl in started}
+        if any(link.tracklet in ids for tl in started for link in tl.links):
+            for tl in started:
+                self._start_batch([tl])
+        else:
+            self._start_batch(list(started))
+
+    def _start_batch(self, started: Sequence[Tracklet]) -> None:
+        p = self.params
+        cost = {"continue": 0.0, "switch": p.switch_penalty, "rebirth": p.rebirth_penalty}
+        D, T = len(self._row), len(started)
+        fresh_first = [not tl.links or tl.links[0].kind == "rebirth" for tl in started]
+        C = max(len(tl.links) + f for tl, f in zip(started, fresh_first, strict=True))
+        # candidate columns (0: no state, a fresh one) and penalties (+inf: no candidate)
+        col_of, inf = self._col.get, float("inf")
+        cols_l: list[list[int]] = []
+        pen_l: list[list[float]] = []
+        for tl, f in zip(started, fresh_first, strict=True):
+            pad = C - len(tl.links) - f
+            cols_l.append([0] * f + [col_of(ln.tracklet, 0) for ln in tl.links] + [0] * pad)
+            pen_l.append([0.0] * f + [cost[ln.kind] for ln in tl.links] + [inf] * pad)
+        cols, pen = np.array(cols_l, dtype=np.intp), np.array(pen_l)  # (T, C)
+        # S_ik = max_{p → k} (S_ip − c_{p→k}); no state on p: a fresh one (S is 0 there).
+        # S is stored column-major: a tracklet's scores are one contiguous row of S.T.
+        cand = self._score.T[cols][..., :D] - pen[..., None]  # (T, C, D)
+        best = np.argmax(cand, axis=1)  # (T, D)
+        score = np.take_along_axis(cand, best[:, None, :], axis=1)[:, 0, :]
+        src = cols[np.arange(T)[:, None], best]  # (T, D)
+        # no state on the winner: a fresh one, copied from column 0 (the prior, m₀ and P₀)
+        src = np.where(self._has[np.arange(D)[None, :], src], src, 0).T  # (D, T)
+        new = np.array([self._tracklet_col(tl.id) for tl in started], dtype=np.intp)
+        R, N = np.arange(D)[:, None], new[None, :]
+        self._score[:D, new] = score.T
+        self._m[R, N], self._P[R, N] = self._m[R, src], self._P[R, src]
+        self._t[R, N] = np.where(src > 0, self._t[R, src], self._last_t[:D, None])
+        self._has[:D, new] = True
+
     def forget_ids(self, ids: Sequence[int]) -> None:
         """Drop every device's state on the tracklets ``ids``."""
-        for chains in self._S.values():
-            for k in ids:
-                chains.pop(k, None)
+        for k in ids:
+            col = self._col.pop(k, None)
+            if col is not None:
+                self._has[:, col] = False
+                self._score[:, col] = 0.0
+                self._free.append(col)
 
     # -- evidence -------------------------------------------------------------------------------
     def observe(
@@ -228,25 +303,24 @@ class TemporalIdentity:
         """Add the evidence of new W observations at frame time ``t`` (UNIX ms)."""
         p = self.params
         self._now = max(self._now, t)
-        batch: list[tuple[str, list[Ring]]] = []
+        batch: list[tuple[int, list[Ring]]] = []
         for o in observations:
             self._first.setdefault(o.device, t)
-            chains = self._S.setdefault(o.device, {})
+            row = self._device_row(o.device)
             last = self._last.get(o.device, t)
             if t > last:
                 # S ← S e^{−Δt/τ}
-                f = float(np.exp(-(t - last) / 1000.0 / p.memory_s))
-                for c in chains.values():
-                    c.score *= f
+                self._score[row] *= float(np.exp(-(t - last) / 1000.0 / p.memory_s))
             self._last[o.device] = t
+            self._last_t[row] = t
             rings = [r for r in o.rings if r.antenna in self._ant]
             if rings:
-                batch.append((o.device, rings))
+                batch.append((row, rings))
         if batch and tracks:
             self._observe_batch(t, batch, tracks)
 
     def _observe_batch(
-        self, t: int, batch: Sequence[tuple[str, Sequence[Ring]]], tracks: Sequence[TrackState]
+        self, t: int, batch: Sequence[tuple[int, Sequence[Ring]]], tracks: Sequence[TrackState]
     ) -> None:
         """The filter step of every (observation, track) pair at once (n obs × J tracks)."""
         p = self.params
@@ -255,26 +329,26 @@ class TemporalIdentity:
         s2 = np.ones((n, A))
         mask = np.zeros((n, A), dtype=bool)
         for i, (_, rings) in enumerate(batch):
-            for r in rings:
-                a = self._ant[r.antenna]
-                mid = max(0.5 * (r.lo + r.hi), 0.1)
+            for ring in rings:
+                a = self._ant[ring.antenna]
+                mid = max(0.5 * (ring.lo + ring.hi), 0.1)
                 y[i, a] = np.log(mid)
-                s2[i, a] = p.noise_sd**2 + (0.5 * (r.hi - r.lo) / mid) ** 2
+                s2[i, a] = p.noise_sd**2 + (0.5 * (ring.hi - ring.lo) / mid) ** 2
                 mask[i, a] = True
-        states: list[ChainState] = []
-        for dev, _ in batch:
-            chains = self._S[dev]
-            for tr in tracks:
-                c = chains.get(tr.tracklet)
-                if c is None:
-                    c = chains[tr.tracklet] = self._fresh(t)
-                states.append(c)
+        cols = np.array([self._tracklet_col(tr.tracklet) for tr in tracks], dtype=np.intp)
+        R = np.array([row for row, _ in batch], dtype=np.intp)[:, None]  # (n, 1)
+        C = cols[None, :]  # (1, J)
+        new = ~self._has[R, C]
+        if new.any():  # a fresh state for each pair without one
+            fr, fc = np.broadcast_to(R, new.shape)[new], np.broadcast_to(C, new.shape)[new]
+            self._score[fr, fc], self._m[fr, fc], self._P[fr, fc] = 0.0, self._m0, self._P0
+            self._t[fr, fc], self._has[fr, fc] = t, True
         xy = np.array([tr.xy for tr in tracks])  # (J, 2)
         d = np.maximum(np.linalg.norm(xy[:, None, :] - self._axy[None, :, :], axis=2), 0.3)
         h1 = np.broadcast_to(np.log(d) - self._L, (n, J, A))  # h = (1, log d − L)
-        m = np.stack([c.m for c in states]).reshape(n, J, A, 2)
-        P = np.stack([c.P for c in states]).reshape(n, J, A, 2, 2)
-        dt = np.array([max(t - c.t, 0) / 1000.0 for c in states]).reshape(n, J, 1)
+        m = self._m[R, C]  # (n, J, A, 2)
+        P = self._P[R, C]  # (n, J, A, 2, 2)
+        dt = (np.maximum(t - self._t[R, C], 0) / 1000.0)[..., None]  # (n, J, 1)
         p00 = P[..., 0, 0] + p.offset_walk * dt
         p01, p11 = P[..., 0, 1], P[..., 1, 1]
         mu = m[..., 0] + h1 * m[..., 1]  # hᵀm
@@ -301,12 +375,10 @@ class TemporalIdentity:
         ll = np.where(mask[:, None, :], ll_a, 0.0).sum(axis=2)  # (n, J)
         # ℓ = γ [log p(o | j) − log mean_j' p(o | j')]
         ell = p.evidence_weight * (ll - (logsumexp(ll, axis=1, keepdims=True) - np.log(J)))
-        m = m.reshape(n * J, A, 2)
-        P = P.reshape(n * J, A, 2, 2)
-        ell = ell.reshape(-1)
-        for k, c in enumerate(states):
-            c.m, c.P, c.t = m[k], P[k], t
-            c.score += float(ell[k])
+        Rb, Cb = np.broadcast_to(R, (n, J)), np.broadcast_to(C, (n, J))
+        # a device observed twice: the later filter step wins, both add their evidence
+        self._m[Rb, Cb], self._P[Rb, Cb], self._t[Rb, Cb] = m, P, t
+        np.add.at(self._score, (Rb, Cb), ell)
 
     # -- answers --------------------------------------------------------------------------------
     def first_heard(self, device: str) -> int | None:
@@ -318,13 +390,12 @@ class TemporalIdentity:
 
     def scores(self, devices: Sequence[str], tracks: Sequence[TrackState]) -> np.ndarray:
         """S_ij: ndarray of shape (len(devices), len(tracks)), nats (0: no evidence)."""
-        M = np.zeros((len(devices), len(tracks)))
-        for i, d in enumerate(devices):
-            chains = self._S.get(d, {})
-            for j, tr in enumerate(tracks):
-                c = chains.get(tr.tracklet)
-                M[i, j] = 0.0 if c is None else c.score
-        return M
+        rows = np.array([self._row.get(d, -1) for d in devices], dtype=np.intp)
+        cols = np.array([self._col.get(tr.tracklet, -1) for tr in tracks], dtype=np.intp)
+        R, C = np.maximum(rows, 0)[:, None], np.maximum(cols, 0)[None, :]
+        ok = (rows >= 0)[:, None] & (cols >= 0)[None, :]
+        ok = ok & self._has[R, C] if ok.size else ok
+        return np.where(ok, self._score[R, C], 0.0).reshape(len(devices), len(tracks))
 
     def _posterior(self, M: np.ndarray) -> np.ndarray:
         p0 = self.params.null_prior
