@@ -23,7 +23,7 @@ def _s(t: int, dev: str = "d") -> RssSample:
 
 
 def test_frame_waits_for_samples_in_flight() -> None:
-    fu = Fuser(window_ms=1000, wait_ms=100)
+    fu = Fuser(adaptive=False, window_ms=1000, wait_ms=100)
     assert fu.push(_f(1000), arrival_ms=1005) == []
     assert fu.push(_s(950, "late-but-in-time"), arrival_ms=1050) == []
     out = fu.poll(1105)
@@ -33,7 +33,7 @@ def test_frame_waits_for_samples_in_flight() -> None:
 
 
 def test_late_samples_are_counted_and_kept_for_later_frames() -> None:
-    fu = Fuser(window_ms=1000, wait_ms=0)
+    fu = Fuser(adaptive=False, window_ms=1000, wait_ms=0)
     assert [b.t for b in fu.push(_f(1000), 1000)] == [1000]
     fu.push(_s(990, "x"), 1200)
     assert fu.counters["late_rss"] == 1
@@ -42,7 +42,7 @@ def test_late_samples_are_counted_and_kept_for_later_frames() -> None:
 
 
 def test_duplicates_late_frames_and_expired_samples() -> None:
-    fu = Fuser(window_ms=500, wait_ms=0)
+    fu = Fuser(adaptive=False, window_ms=500, wait_ms=0)
     fu.push(_s(900), 900)
     fu.push(_s(900), 901)
     assert fu.counters["duplicate_rss"] == 1
@@ -57,7 +57,7 @@ def test_duplicates_late_frames_and_expired_samples() -> None:
 
 
 def test_output_in_capture_order_across_out_of_order_frames() -> None:
-    fu = Fuser(window_ms=1000, wait_ms=50)
+    fu = Fuser(adaptive=False, window_ms=1000, wait_ms=50)
     fu.push(_f(1066), 1070)
     fu.push(_f(1000), 1080)  # arrived after a newer frame, but within the wait
     out = fu.poll(2000)
@@ -67,9 +67,11 @@ def test_output_in_capture_order_across_out_of_order_frames() -> None:
 
 def test_rejects_bad_settings() -> None:
     with pytest.raises(ValueError, match="window_ms"):
-        Fuser(window_ms=0)
+        Fuser(adaptive=False, window_ms=0)
     with pytest.raises(ValueError, match="wait_ms"):
         Fuser(wait_ms=-1)
+    with pytest.raises(ValueError, match="delay_quantile"):
+        Fuser(delay_quantile=0.1)
 
 
 @settings(max_examples=50, deadline=None)
@@ -91,10 +93,36 @@ def test_equals_offline_bundling_when_delays_are_within_the_wait(
         ((m.t + jitter[i % len(jitter)], i, m) for i, m in enumerate(msgs)),
         key=lambda e: (e[0], e[1]),
     )
-    fu = Fuser(window_ms=700, wait_ms=100)
+    fu = Fuser(adaptive=False, window_ms=700, wait_ms=100)
     live = []
     for arr, _, m in arrivals:
         live += [(b.t, b.devices) for b in fu.push(m, arr)]
     live += [(b.t, b.devices) for b in fu.flush()]
     assert live == offline
     assert fu.counters["late_frames"] == 0
+
+
+def test_adaptive_wait_holds_frames_only_as_long_as_rss_delays_need() -> None:
+    fu = Fuser(window_ms=1000, wait_ms=150, min_history=10, margin_ms=5)
+    assert fu.hold_ms(0) == 150  # no history yet: the full bound
+    for k in range(40):  # samples arrive 2–8 ms after capture
+        fu.push(_s(1000 + 20 * k, f"d{k}"), arrival_ms=1000 + 20 * k + 2 + k % 7)
+    assert fu.rss_delay_ms == 8
+    assert fu.hold_ms(0) == 13  # 8 ms + 5 ms margin
+    assert fu.hold_ms(4) == 9  # the frame's own delay counts as waiting
+    assert fu.hold_ms(50) == 0
+    fu.push(_f(2000), arrival_ms=2001)
+    assert fu.next_release == 2001 + 12
+    assert fu.poll(2012) == [] and [b.t for b in fu.poll(2013)] == [2000]
+    # A sample slower than the estimate is late, counted, and kept for later frames.
+    fu.push(_s(1995, "slow"), arrival_ms=2100)
+    assert fu.counters["late_rss"] == 1
+    out = fu.push(_f(2066), arrival_ms=2200) + fu.poll(3000)
+    assert [b.t for b in out] == [2066] and "slow" in out[0].devices
+
+
+def test_adaptive_wait_never_exceeds_the_bound() -> None:
+    fu = Fuser(window_ms=1000, wait_ms=100, min_history=10)
+    for k in range(40):  # a slow link: samples arrive 400 ms late
+        fu.push(_s(1000 + 20 * k, f"d{k}"), arrival_ms=1400 + 20 * k)
+    assert fu.rss_delay_ms == 400 and fu.hold_ms(0) == 100

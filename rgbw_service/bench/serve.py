@@ -133,6 +133,7 @@ def run_latency(
     wait_ms: int,
     seconds: float | None,
     seed: int,
+    fixed_wait: bool = False,
 ) -> dict[str, Any]:
     """One run: replay at real pace, measure both paths, query the daemon's counters."""
     rec = Recording(prep.recording)
@@ -240,6 +241,7 @@ def run_latency(
         "bare_ms": _percentiles(bare),
         "served_ms": _percentiles(served),
         "serve_counters": status.get("counters", {}),
+        "rss_delay_ms": status.get("rss_delay_ms"),
         "serve_mem_mb": {"start": mem_start, "end": mem_end},
     }
 
@@ -250,6 +252,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=30.0, help="length of the scene")
     p.add_argument("--method", default="cascade")
     p.add_argument("--wait-ms", type=int, default=150)
+    p.add_argument("--fixed-wait", action="store_true", help="rgbw-serve --fixed-wait")
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--workdir", type=Path, default=None, help="cache the simulated scenes here")
     p.add_argument("--json", action="store_true")
@@ -267,6 +270,7 @@ def run(args: argparse.Namespace) -> int:
         wait_ms=args.wait_ms,
         seconds=args.seconds,
         seed=args.seed,
+        fixed_wait=args.fixed_wait,
     )
     res["machine"] = machine_info()
     res["settings"] = {
@@ -275,6 +279,7 @@ def run(args: argparse.Namespace) -> int:
         "fps": 15,
         "rss_hz_extra": 5,
         "wait_ms": args.wait_ms,
+        "adaptive_wait": not args.fixed_wait,
         "method": args.method,
     }
     bare, served = res["bare_ms"], res["served_ms"]
@@ -285,7 +290,8 @@ def run(args: argparse.Namespace) -> int:
     print(machine_line())
     print(
         f"{args.people} people, {args.devices} devices, method {args.method}, "
-        f"fuser wait {args.wait_ms} ms, {res['frames_sent']} frames, {res['rss_sent']} RSS"
+        f"fuser wait ≤ {args.wait_ms} ms ({'fixed' if args.fixed_wait else 'adaptive'}, "
+        f"RSS delay estimate {res['rss_delay_ms']} ms), {res['frames_sent']} frames, {res['rss_sent']} RSS"
     )
     print(f"{'path':<22}{'n':>6}{'p50 ms':>10}{'p99 ms':>10}{'max ms':>10}")
     for name, d in (("bare Zenoh hop", bare), ("frame → occupancy", served)):

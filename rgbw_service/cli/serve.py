@@ -66,6 +66,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--wait-ms", type=int, default=DEFAULT_WAIT_MS, help="how long a frame waits for RSS, ms"
     )
+    p.add_argument(
+        "--fixed-wait",
+        dest="adaptive_wait",
+        action="store_false",
+        help="every frame waits --wait-ms (default: only as long as measured RSS delays need, "
+        "at most --wait-ms)",
+    )
     p.add_argument("--id", dest="ident", default=None, help="daemon id (default: host-pid)")
     add_zenoh_arguments(p)
 
@@ -96,6 +103,7 @@ def build_service(args: argparse.Namespace, publisher: Any) -> Service:
         camera=args.camera,
         window_ms=args.window_ms,
         wait_ms=args.wait_ms,
+        adaptive_wait=args.adaptive_wait,
         selfcal=selfcal,
     )
 

@@ -59,6 +59,7 @@ class Service:
     publisher : where occupancy and identity payloads go
     camera : the camera localized (default: the site's first); frames of others are counted
     window_ms, wait_ms : the fuser's RSS window and bounded wait
+    adaptive_wait : hold frames only as long as measured RSS delays need, within ``wait_ms``
     clock_ms : wall clock in UNIX ms (injectable for tests)
     on_output : called by the compute thread after each published frame (tests, demo view)
     selfcal : live self-calibration fed with every processed frame (None: off)
@@ -73,6 +74,7 @@ class Service:
         camera: str | None = None,
         window_ms: int = DEFAULT_WINDOW_MS,
         wait_ms: int = DEFAULT_WAIT_MS,
+        adaptive_wait: bool = True,
         clock_ms: Callable[[], int] = wall_ms,
         on_output: Callable[[FrameBundle, list[PersonOut], int], None] | None = None,
         selfcal: SelfCalibration | None = None,
@@ -84,7 +86,9 @@ class Service:
         self.clock_ms = clock_ms
         self.on_output = on_output
         self.selfcal = selfcal
-        self.fuser = Fuser(window_ms=window_ms, wait_ms=wait_ms, camera=self.camera.id)
+        self.fuser = Fuser(
+            window_ms=window_ms, wait_ms=wait_ms, camera=self.camera.id, adaptive=adaptive_wait
+        )
         self.slot: LatestSlot[FrameBundle] = LatestSlot()
         self.inbox: queue.SimpleQueue[tuple[str, bytes, int]] = queue.SimpleQueue()
         self.counters: Counter[str] = Counter()
@@ -243,6 +247,7 @@ class Service:
         if self.selfcal is not None:
             counts.update(self.selfcal.snapshot())
         out: dict[str, Any] = {"counters": counts, "health": "ok"}
+        out["rss_delay_ms"] = self.fuser.rss_delay_ms
         if lat.size:
             p50, p99 = np.percentile(lat, [50, 99])
             out["latency_ms"] = {"p50": float(p50), "p99": float(p99), "max": float(lat.max())}
@@ -258,7 +263,10 @@ class Service:
         def ingest() -> None:
             last_log = time.monotonic()
             while not self._stop.is_set():
-                self.ingest_step(timeout=0.01)
+                # Wake for the next message or when the next held frame is due.
+                due = self.fuser.next_release
+                timeout = 0.01 if due is None else min(max((due - self.clock_ms()) / 1e3, 0), 0.01)
+                self.ingest_step(timeout=timeout)
                 if time.monotonic() - last_log > 30:
                     last_log = time.monotonic()
                     log.info("counters: %s", self.snapshot()["counters"])

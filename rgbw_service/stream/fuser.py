@@ -14,6 +14,16 @@ that is not used as it should be is counted by reason:
 - ``expired_rss``: a sample too old for any frame still to come (older than the newest
   released frame's window); dropped.
 
+**Adaptive wait** (on by default). ``wait_ms`` is a bound, not a delay every frame pays: the
+fuser measures how late RSS samples arrive (arrival − capture time, over the last
+``delay_history`` samples) and holds a frame only until a sample captured at the frame's time
+would have arrived with that delay's ``delay_quantile`` (plus ``margin_ms``), never longer than
+``wait_ms``. The frame's own transport delay is subtracted (a frame that arrived late has
+already waited), so device and camera clock offsets cancel when phones and cameras are
+synchronised, as the paper's were (§6.1). Until ``min_history`` samples were seen, frames wait
+the full ``wait_ms``. A sample later than the estimate is counted as ``late_rss`` and used for
+the next frames, exactly as with a fixed wait.
+
 The fuser is pure: no threads, no clock of its own (arrival times are passed in), so it is
 tested deterministically and shared by the live service and replay tests.
 """
@@ -21,8 +31,10 @@ tested deterministically and shared by the live service and replay tests.
 from __future__ import annotations
 
 import bisect
-from collections import Counter, OrderedDict
+from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass
+
+import numpy as np
 
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
 from rgbw_service.wire.codec import FgFrame, Message, RssSample
@@ -45,6 +57,9 @@ class Fuser:
     window_ms : length of the RSS window before each frame, ms
     wait_ms : how long (arrival time) a frame waits for late samples, ms (≥ 0)
     camera : only frames of this camera are bundled (None: all cameras, each on its own)
+    adaptive : hold frames only as long as measured RSS delays require (see the module
+        docstring); False: every frame waits ``wait_ms``
+    delay_quantile, margin_ms, delay_history, min_history : the adaptive wait's estimate
     """
 
     def __init__(
@@ -53,14 +68,28 @@ class Fuser:
         window_ms: int = DEFAULT_WINDOW_MS,
         wait_ms: int = DEFAULT_WAIT_MS,
         camera: str | None = None,
+        adaptive: bool = True,
+        delay_quantile: float = 0.999,
+        margin_ms: int = 5,
+        delay_history: int = 4000,
+        min_history: int = 50,
     ) -> None:
         if window_ms <= 0:
             raise ValueError(f"window_ms: expected a positive number of ms, got {window_ms}")
         if wait_ms < 0:
             raise ValueError(f"wait_ms: expected 0 or more ms, got {wait_ms}")
+        if not 0.5 <= delay_quantile <= 1.0:
+            raise ValueError(f"delay_quantile: expected a value in [0.5, 1], got {delay_quantile}")
         self.window_ms = window_ms
         self.wait_ms = wait_ms
         self.camera = camera
+        self.adaptive = adaptive
+        self.delay_quantile = delay_quantile
+        self.margin_ms = margin_ms
+        self.min_history = min_history
+        self._delays: deque[int] = deque(maxlen=delay_history)
+        self._delay_estimate: int | None = None
+        self._delays_since_estimate = 0
         self.counters: Counter[str] = Counter()
         self._rss: list[tuple[int, int, RssSample]] = []  # sorted by (t, arrival seq)
         self._seq = 0
@@ -81,6 +110,7 @@ class Fuser:
     def push(self, msg: Message, arrival_ms: int) -> list[FrameBundle]:
         """Add a message that arrived at ``arrival_ms``; return the frames now ready."""
         if isinstance(msg, RssSample):
+            self._note_delay(arrival_ms - msg.t)
             self._push_rss(msg)
         elif self.camera is None or msg.camera == self.camera:
             self._push_frame(msg, arrival_ms)
@@ -103,6 +133,32 @@ class Fuser:
         self._seq += 1
         bisect.insort(self._rss, (s.t, self._seq, s), key=lambda e: (e[0], e[1]))
 
+    def _note_delay(self, delay_ms: int) -> None:
+        self._delays.append(max(int(delay_ms), 0))
+        self._delays_since_estimate += 1
+        due = self._delays_since_estimate >= 50 or self._delay_estimate is None
+        if due and len(self._delays) >= self.min_history:
+            q = np.quantile(np.fromiter(self._delays, dtype=np.int64), self.delay_quantile)
+            self._delay_estimate = int(np.ceil(q))
+            self._delays_since_estimate = 0
+
+    @property
+    def rss_delay_ms(self) -> int | None:
+        """The current estimate of the RSS delay quantile, ms (None before enough samples)."""
+        return self._delay_estimate
+
+    def hold_ms(self, frame_delay_ms: int) -> int:
+        """How long a frame that arrived ``frame_delay_ms`` after its capture is held, ms."""
+        if not self.adaptive or self._delay_estimate is None:
+            return self.wait_ms
+        need = self._delay_estimate - max(frame_delay_ms, 0) + self.margin_ms
+        return int(min(self.wait_ms, max(need, 0)))
+
+    @property
+    def next_release(self) -> int | None:
+        """Arrival-clock time at which the next held frame is due (None when none is held)."""
+        return min((h.release_at for h in self._held), default=None)
+
     def _push_frame(self, f: FgFrame, arrival_ms: int) -> None:
         if self._duplicate("fg", f.camera, f.t):
             self.counters["duplicate_frames"] += 1
@@ -112,7 +168,8 @@ class Fuser:
             self.counters["late_frames"] += 1
             return
         self.counters["frames"] += 1
-        bisect.insort(self._held, _Held(f, arrival_ms + self.wait_ms), key=lambda h: h.frame.t)
+        hold = self.hold_ms(arrival_ms - f.t)
+        bisect.insort(self._held, _Held(f, arrival_ms + hold), key=lambda h: h.frame.t)
 
     # -- output ---------------------------------------------------------------------------------
     def poll(self, now_ms: int) -> list[FrameBundle]:
