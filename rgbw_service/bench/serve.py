@@ -291,7 +291,8 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{args.people} people, {args.devices} devices, method {args.method}, "
         f"fuser wait ≤ {args.wait_ms} ms ({'fixed' if args.fixed_wait else 'adaptive'}, "
-        f"RSS delay estimate {res['rss_delay_ms']} ms), {res['frames_sent']} frames, {res['rss_sent']} RSS"
+        f"RSS delay estimate {res['rss_delay_ms']} ms), {res['frames_sent']} frames, "
+        f"{res['rss_sent']} RSS"
     )
     print(f"{'path':<22}{'n':>6}{'p50 ms':>10}{'p99 ms':>10}{'max ms':>10}")
     for name, d in (("bare Zenoh hop", bare), ("frame → occupancy", served)):
