@@ -20,6 +20,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
 )
 BENCH_MODULES: tuple[str, ...] = (
     "rgbw_service.bench.serve",
+    "rgbw_service.bench.gil",
     "rgbw_service.bench.rings",
     "rgbw_service.bench.track",
     "rgbw_service.bench.localize",

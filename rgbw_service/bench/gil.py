@@ -1,0 +1,146 @@
+"""``rgbw bench gil``: does the Python-heavy engine starve Zenoh's callbacks?
+
+Zenoh runs subscriber callbacks on its own threads, which must take the GIL to run Python code.
+The bench measures the bare hop of small messages (publisher session → subscriber session, both
+in this process, on loopback) while the process is (a) idle, (b) running the real engine in a
+thread on a stream of frames, as ``rgbw-serve`` does, and (c) with the same engine in another
+process. If (b) is much worse than (a) and (c), the engine belongs in its own process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+import zenoh
+
+from rgbw_service.bench.machine import machine_info, machine_line
+from rgbw_service.cli import plugins
+from rgbw_service.transport import build_config, free_port, loopback_settings
+from rgbw_service.transport._compat import undeclare
+
+
+def _engine_loop(workdir: str, method: str, stop: Any, frames_done: Any) -> None:
+    """Run the engine over the bench scene's frames until ``stop`` is set."""
+    from rgbw_service.bench.serve import prepare
+    from rgbw_service.recording.reader import Recording
+    from rgbw_service.serve.engine import build_engine
+    from rgbw_service.stream.frames import bundle_frames
+
+    prep = prepare(Path(workdir), people=12, seconds=20.0, seed=7)
+    rec = Recording(prep.recording)
+    frames = list(bundle_frames(m for _, _, m in rec.messages()))
+    while not stop.is_set():
+        engine = build_engine(rec.site, method=method, model=prep.model)
+        for f in frames:
+            if stop.is_set():
+                break
+            engine.process(f)
+            with frames_done.get_lock():
+                frames_done.value += 1
+
+
+def _hops(seconds: float, rate_hz: float) -> list[float]:
+    port = free_port()
+    lat: list[float] = []
+    with (
+        zenoh.open(build_config(loopback_settings(listen=port))) as a,
+        zenoh.open(build_config(loopback_settings(connect=[port]))) as b,
+    ):
+        sent: dict[int, int] = {}
+
+        def on(s: zenoh.Sample) -> None:
+            now = time.perf_counter_ns()
+            k = int.from_bytes(s.payload.to_bytes()[:8], "little")
+            if k in sent:
+                lat.append((now - sent[k]) / 1e6)
+
+        sub = b.declare_subscriber("rgbw/bench/gil", on)
+        pub = a.declare_publisher("rgbw/bench/gil")
+        deadline = time.monotonic() + 10
+        while not cast(Any, pub).matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.01)
+        period = 1.0 / rate_hz
+        start = time.monotonic()
+        k = 0
+        while time.monotonic() - start < seconds:
+            sent[k] = time.perf_counter_ns()
+            pub.put(k.to_bytes(8, "little") + bytes(2400))  # about a mask's size
+            k += 1
+            time.sleep(max(0.0, start + k * period - time.monotonic()))
+        time.sleep(0.2)
+        undeclare(sub)
+        undeclare(pub)
+    return lat
+
+
+def _stats(lat: list[float]) -> dict[str, float]:
+    a = np.asarray(lat) if lat else np.array([np.nan])
+    return {
+        "n": float(len(lat)),
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seconds", type=float, default=10.0, help="per condition")
+    p.add_argument("--rate", type=float, default=200.0, help="probe messages per second")
+    p.add_argument("--method", default="ring-only")
+    p.add_argument("--workdir", type=Path, default=None)
+    p.add_argument("--json", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    workdir = str(args.workdir or Path(tempfile.mkdtemp(prefix="rgbw-bench-gil-")))
+    from rgbw_service.bench.serve import prepare
+
+    prepare(Path(workdir), people=12, seconds=20.0, seed=7)  # build the scene once
+    out: dict[str, Any] = {"machine": machine_info(), "method": args.method}
+    out["idle"] = _stats(_hops(args.seconds, args.rate))
+    for name, ctx in (("engine_thread", "thread"), ("engine_process", "process")):
+        stop: Any
+        if ctx == "thread":
+            stop, done = threading.Event(), mp.Value("l", 0)
+            worker: Any = threading.Thread(
+                target=_engine_loop, args=(workdir, args.method, stop, done), daemon=True
+            )
+        else:
+            spawn = mp.get_context("spawn")
+            stop, done = spawn.Event(), spawn.Value("l", 0)
+            worker = spawn.Process(target=_engine_loop, args=(workdir, args.method, stop, done))
+        worker.start()
+        time.sleep(3.0)  # let the engine get going
+        before = done.value
+        t0 = time.monotonic()
+        lat = _hops(args.seconds, args.rate)
+        fps = (done.value - before) / (time.monotonic() - t0)
+        stop.set()
+        worker.join(30)
+        out[name] = {**_stats(lat), "engine_fps": fps}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(machine_line())
+    print(f"bare Zenoh hop in this process, {args.rate:g} msg/s, engine = {args.method}")
+    print(f"{'condition':<28}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'engine fps':>12}")
+    for name in ("idle", "engine_thread", "engine_process"):
+        d = out[name]
+        fps = f"{d['engine_fps']:.0f}" if "engine_fps" in d else "-"
+        print(f"{name:<28}{d['p50']:>9.2f}{d['p99']:>9.2f}{d['max']:>9.2f}{fps:>12}")
+    return 0
+
+
+plugins.bench(
+    plugins.Entry(
+        "gil", "Zenoh callback latency with the engine in a thread vs a process", add_arguments, run
+    )
+)
