@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 import pytest
@@ -100,7 +101,7 @@ def test_devices_without_clean_antennas_go_to_step_3(small: Dictionary) -> None:
     ],
 )
 def test_bad_inputs_raise_clear_errors(small: Dictionary, kwargs: dict, match: str) -> None:  # type: ignore[type-arg]
-    args = {"mask": np.zeros((120, 160), bool), "W": None, "device_antennas": ()}
+    args: dict[str, Any] = {"mask": np.zeros((120, 160), bool), "W": None, "device_antennas": ()}
     args.update(kwargs)
     with pytest.raises(InputError, match=match):
         make_observation(small, args["mask"], args["W"], args["device_antennas"])
@@ -114,3 +115,40 @@ def test_estimator_warns_when_epsilon_is_out_of_reach(small: Dictionary) -> None
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         CascadeLocalizer(noise=0.3).fit(small, obs)
+
+
+def _device_images(d: Dictionary) -> list[np.ndarray]:
+    fg, rt = d.foreground, d.rings
+    assert rt is not None
+    pos = [int(np.argmin(np.hypot(*(fg.xy - p).T))) for p in PEOPLE]
+    return [rt.images(p).sum(axis=0).reshape(rt.grid.shape).astype(float) for p in pos]
+
+
+@pytest.mark.parametrize("with_w", [1, 3])
+def test_per_device_fast_and_reference_agree(small: Dictionary, with_w: int) -> None:
+    F, W, ants = _scene(small, with_w)
+    obs = make_observation(small, F, W, ants, device_images=_device_images(small)[:with_w])
+    a = cascade(small, obs, noise=0.05, solver="fast", rings="device")
+    b = cascade(small, obs, noise=0.05, solver="reference", rings="device")
+    np.testing.assert_allclose(a.occupancy, b.occupancy, atol=1e-3)
+    assert a.x_rgbw.shape[0] == with_w
+    assert a.x_rgbw.sum() == pytest.approx(with_w, rel=1e-9)
+
+
+def test_per_device_blocks_put_one_unit_per_device(small: Dictionary) -> None:
+    F, W, ants = _scene(small, 3)
+    obs = make_observation(small, F, W, ants, device_images=_device_images(small))
+    res = cascade(small, obs, noise=0.05, rings="device")
+    np.testing.assert_allclose(res.x_rgbw.sum(axis=1), 1.0, atol=0.15)
+    xy = small.foreground.xy
+    for i, person in enumerate(PEOPLE):  # each device's mass sits at its own person
+        centre = res.x_rgbw[i] @ xy / res.x_rgbw[i].sum()
+        assert np.hypot(*(centre - person)) < 0.5
+
+
+def test_per_device_needs_the_device_images(small: Dictionary) -> None:
+    F, W, ants = _scene(small, 2)
+    with pytest.raises(InputError, match="per-device ring images"):
+        cascade(small, make_observation(small, F, W, ants), rings="device")
+    with pytest.raises(InputError, match="one ring image per"):
+        make_observation(small, F, W, ants, device_images=[W])

@@ -17,10 +17,12 @@ from rgbw_service.recording.reader import Recording
 DATA = Path(__file__).parent / "data" / "golden_scene"
 
 FLOORS = {
-    # method: (recall floor, precision floor); measured 82/150 TP, 104 detections (R 0.547,
-    # P 0.788) for the cascade and 50/150, 52 (R 0.333, P 0.962) for asp
-    "cascade": (0.50, 0.74),
-    "asp": (0.30, 0.92),
+    # method: (recall floor, precision floor); measured with κ = 0.53 and the camera-facing
+    # person rectangles: 87/150 TP, 104 detections (R 0.580, P 0.837) for the cascade and
+    # 56/150, 57 (R 0.373, P 0.982) for asp. (cascade-device: 74/150, 94, R 0.493, P 0.787,
+    # not guarded here: 190 s on the shared machine)
+    "cascade": (0.54, 0.80),
+    "asp": (0.34, 0.95),
 }
 
 

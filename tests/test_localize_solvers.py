@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rgbw_service.localize.solvers.homotopy import positive_homotopy
-from rgbw_service.localize.solvers.problem import DenseProblem, objective
+from rgbw_service.localize.solvers.problem import DenseProblem, SubsetProblem, objective
 from rgbw_service.localize.solvers.reference import (
     reference_bpdn,
     reference_lasso_sum,
@@ -85,3 +85,24 @@ def test_zero_observation_gives_zero() -> None:
     p = DenseProblem.from_matrix(np.ones((5, 3)), np.zeros(5), ridge=1e-3)
     r = positive_homotopy(p, target_residual=0.1)
     assert r.reached and not r.x.any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("size", [3, 10])
+def test_working_set_gives_the_same_solution(seed: int, size: int) -> None:
+    p = _problem(seed, n_rows=80, n_atoms=60, k=4)
+    full = positive_homotopy(p, target_sum=4.0, screen=0.0)
+    ws = np.argsort(-p.c0)[:size]
+    part = positive_homotopy(p, target_sum=4.0, working=ws)
+    np.testing.assert_allclose(part.x, full.x, atol=1e-8)
+    assert part.lam == pytest.approx(full.lam, abs=1e-8)
+
+
+def test_subset_problem_is_the_restriction() -> None:
+    p = _problem(0)
+    keep = np.array([3, 7, 8, 20, 31])
+    sub = SubsetProblem(p, keep)
+    np.testing.assert_allclose(sub.c0, p.c0[keep])
+    np.testing.assert_allclose(sub.columns(np.array([1, 4])), p.gram[np.ix_(keep, keep[[1, 4]])])
+    rows = np.array([0, 2])
+    np.testing.assert_allclose(sub.columns(np.array([3]), rows), p.gram[keep[rows]][:, [keep[3]]])

@@ -17,7 +17,7 @@ import tempfile
 import time
 import tracemalloc
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -60,10 +60,10 @@ def _time_frames(loc: SparseLocalizer, frames: list[FrameBundle]) -> float:
     return float(np.median(ts))
 
 
-def _build(step: float, model: RadioModel) -> tuple[float, float, SparseLocalizer]:
+def _build(step: float, model: RadioModel, method: str) -> tuple[float, float, SparseLocalizer]:
     tracemalloc.start()
     t0 = time.perf_counter()
-    loc = SparseLocalizer(default_site(step=step), "cascade", model)
+    loc = SparseLocalizer(default_site(step=step), method, model)
     dt = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
@@ -75,7 +75,10 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="rgbw-bench-") as tmp:
         wd = Path(tmp)
         model = _setup(wd, args.calibration_seconds)
-        build_s, build_mb, loc = _build(0.1, model)
+        method = args.method
+        rings: Literal["device", "summed"] = "device" if method == "cascade-device" else "summed"
+        out["method"] = method
+        build_s, build_mb, loc = _build(0.1, model, method)
         out["dictionary"] = {
             "step_m": 0.1,
             "points": loc.dictionary.n_points,
@@ -93,12 +96,12 @@ def run(args: argparse.Namespace) -> int:
         out["people"] = []
         for n in args.people:
             fl = _frames(wd, n, 0.1, args.frames)
-            lp = SparseLocalizer(default_site(step=0.1), "cascade", model)
+            lp = SparseLocalizer(default_site(step=0.1), method, model)
             out["people"].append({"people": n, "ms_per_frame": 1e3 * _time_frames(lp, fl)})
         out["step"] = []
         for st in args.steps:
             fl = _frames(wd, 12, st, args.frames)
-            bs, bm, ls = _build(st, model)
+            bs, bm, ls = _build(st, model, method)
             out["step"].append(
                 {
                     "step_m": st,
@@ -110,14 +113,15 @@ def run(args: argparse.Namespace) -> int:
             )
         # fast against the OSQP reference on identical problems (coarse grid)
         fl = _frames(wd, 12, args.ref_step, args.ref_frames)
-        lr = SparseLocalizer(default_site(step=args.ref_step), "cascade", model)
+        lr = SparseLocalizer(default_site(step=args.ref_step), method, model)
         fast_t, ref_t, gap = [], [], 0.0
         for fb in fl:
             obs = lr.observe(fb)
             t0 = time.perf_counter()
-            a = cascade(lr.dictionary, obs, noise=lr.params.noise, solver="fast")
+            noise = lr.params.noise
+            a = cascade(lr.dictionary, obs, noise=noise, solver="fast", rings=rings)
             t1 = time.perf_counter()
-            b = cascade(lr.dictionary, obs, noise=lr.params.noise, solver="reference")
+            b = cascade(lr.dictionary, obs, noise=noise, solver="reference", rings=rings)
             t2 = time.perf_counter()
             fast_t.append(t1 - t0)
             ref_t.append(t2 - t1)
@@ -135,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(out, indent=2))
         return 0
     m = out["machine"]
-    print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}")
+    print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}; method {out['method']}")
     d = out["dictionary"]
     print(
         f"dictionary: {d['points']} points, build {d['build_s']:.2f} s, "
@@ -162,6 +166,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--method",
+        choices=("cascade", "cascade-device"),
+        default="cascade",
+        help="cascade: the paper's summed W; cascade-device: per-device ring blocks",
+    )
     p.add_argument("--frames", type=int, default=10, help="frames timed per configuration")
     p.add_argument("--people", type=int, nargs="+", default=[2, 6, 12, 20, 30])
     p.add_argument("--steps", type=float, nargs="+", default=[0.2, 0.1, 0.05])

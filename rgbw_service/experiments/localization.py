@@ -33,8 +33,11 @@ PAPER_TABLE1: dict[str, tuple[float, float]] = {
     "ring-only": (40.5, 61.7),
     "rgbw-asp": (43.4, 26.6),
     "cascade": (69.5, 72.7),
+    "cascade-device": (69.5, 72.7),
 }
-"""Table 1 of the paper: method → (recall %, precision %)."""
+"""Table 1 of the paper: method → (recall %, precision %). ``cascade`` is Algorithm 1 on the
+summed ring image, as in the paper; ``cascade-device`` (one ring block per device, beyond the
+paper) is shown against the same paper row."""
 PAPER_TABLE2: dict[float, tuple[float, float]] = {
     1.0: (82.0, 98.1),
     0.8: (78.0, 98.0),
@@ -44,7 +47,7 @@ PAPER_TABLE2: dict[float, tuple[float, float]] = {
     0.0: (74.0, 96.0),
 }
 TABLE1_METHODS = tuple(PAPER_TABLE1)
-FIG7_METHODS = ("o-lasso", "scoop", "asp", "ring-only", "rgbw-asp", "cascade")
+FIG7_METHODS = ("o-lasso", "scoop", "asp", "ring-only", "rgbw-asp", "cascade", "cascade-device")
 
 
 def add_common(p: argparse.ArgumentParser, *, people: int = 12) -> None:

@@ -17,6 +17,12 @@ Noise level. The rectangles of the person model never equal real silhouettes (bo
 boxes, shadows, holes and false blobs), so the part of F that a perfect explanation leaves is a
 share of the foreground: ``ε² = noise · ‖F‖²`` (‖F‖² is the number of foreground pixels).
 
+Ring blocks. ``rings="summed"`` is the paper's b = [F; γW] with W = Σ_i W_i; ``rings="device"``
+(beyond the paper, experimental) keeps one ring block per device, b = [F; γW₁; …; γW_N], with
+one atom per (point, device) whose ring part sits in that device's block only
+(:mod:`.dictionary`, ``docs/localization.md``). Its fast path starts the homotopy from a
+working set of each device's best-correlated atoms and adds KKT violators (exact).
+
 ``cascade`` is the pure function; :class:`CascadeLocalizer` the thin estimator around it.
 Both steps go through :mod:`.solvers`: ``solver="fast"`` (homotopy with screening) or
 ``"reference"`` (exact OSQP QPs).
@@ -34,10 +40,11 @@ from rgbw_service.errors import InputError
 from rgbw_service.localize.dictionary import FOREGROUND_ONLY, Dictionary
 from rgbw_service.localize.observation import Observation
 from rgbw_service.localize.solvers.homotopy import ToleranceWarning, positive_homotopy
-from rgbw_service.localize.solvers.problem import QuadProblem
+from rgbw_service.localize.solvers.problem import QuadProblem, SubsetProblem
 from rgbw_service.localize.solvers.reference import reference_bpdn, reference_lasso_sum
 
 Solver = Literal["fast", "reference"]
+RingMode = Literal["device", "summed"]
 
 
 @dataclass(frozen=True)
@@ -50,10 +57,18 @@ class StepResult:
     reached: bool
 
 
-def solve_lasso_sum(problem: QuadProblem, total: float, solver: Solver = "fast") -> StepResult:
-    """Step 1: ``min ½‖b − Ax‖² + ½τ‖x‖²`` s.t. ``1ᵀx = total``, x ≥ 0."""
+def solve_lasso_sum(
+    problem: QuadProblem,
+    total: float,
+    solver: Solver = "fast",
+    working: np.ndarray | None = None,
+) -> StepResult:
+    """Step 1: ``min ½‖b − Ax‖² + ½τ‖x‖²`` s.t. ``1ᵀx = total``, x ≥ 0.
+
+    ``working`` is a first working set of the fast path (exact: violators join it).
+    """
     if solver == "fast":
-        r = positive_homotopy(problem, target_sum=total)
+        r = positive_homotopy(problem, target_sum=total, working=working, max_iter=5000)
         return StepResult(r.x, r.lam, r.residual_sq, r.reached)
     if solver == "reference":
         q = reference_lasso_sum(problem, total)
@@ -79,8 +94,9 @@ class CascadeResult:
     Attributes
     ----------
     occupancy : ndarray of shape (m,), x = x_RGBW + x_RGB summed over kinds per candidate point
-    x_rgbw : ndarray of shape (n_kinds, m), step 1 per incomplete-atom kind
-    kinds : the kinds of ``x_rgbw``'s rows
+    x_rgbw : ndarray of shape (n_kinds, m), step 1 per incomplete-atom kind (summed W) or
+        per device (per-device blocks)
+    kinds : the kinds of ``x_rgbw``'s rows (one per device with per-device blocks)
     x_rgb : ndarray of shape (m,), step 3
     lam_rgbw, lam_rgb : final λ of each step
     residual_sq : ‖b_F − A_F x‖² after step 3
@@ -99,6 +115,22 @@ class CascadeResult:
     reached: bool
 
 
+def _prior_atoms(
+    dictionary: Dictionary, obs: Observation, kinds: tuple[int, ...], share: float
+) -> np.ndarray:
+    """Atoms (device i, point p) whose ring agreement is ≥ ``share`` of device i's maximum."""
+    rings = dictionary.rings
+    assert rings is not None
+    M = dictionary.membership(kinds)
+    m = dictionary.n_points
+    out = []
+    for i, Wi in enumerate(obs.device_images):
+        u = M[i] @ rings.correlate(Wi)  # ⟨ring_{S_i}(p), W_i⟩, (m,)
+        top = float(u.max(initial=0.0))
+        out.append(i * m + np.flatnonzero(u >= share * top) if top > 0 else np.zeros(0, int))
+    return np.concatenate(out).astype(np.int64)
+
+
 def cascade(
     dictionary: Dictionary,
     obs: Observation,
@@ -106,6 +138,9 @@ def cascade(
     noise: float = 0.35,
     min_support: float = 0.0,
     solver: Solver = "fast",
+    rings: RingMode = "summed",
+    device_prior: float = 0.0,
+    working: int = 60,
 ) -> CascadeResult:
     """Algorithm 1 on one frame.
 
@@ -117,6 +152,15 @@ def cascade(
     min_support : candidate points whose rectangle is less foreground than this share are left
         out of both steps (a person there could not be seen; module text)
     solver : ``"fast"`` or ``"reference"``
+    rings : ``"summed"``: b = [F; γW] with W = Σ_i W_i (Eq. 7, the paper's formulation), one
+        atom per point and antenna subset; ``"device"``: b = [F; γW₁; …; γW_N], one atom per
+        point and device with its ring part in that device's block (module text; needs
+        ``obs.device_images``)
+    device_prior : with per-device blocks, device i's atoms are kept only at the points whose
+        ring agreement ``γ²⟨ring_{S_i}(p), W_i⟩`` is at least this share of its maximum (a
+        localized prior from the device's own rings; 0: every point)
+    working : with per-device blocks, the fast path starts from the ``working`` atoms of each
+        device with the largest ``(Aᵀb)`` and adds KKT violators (exact; 0: screening instead)
 
     Returns
     -------
@@ -129,14 +173,36 @@ def cascade(
     keep = dictionary.supported(F, min_support) if min_support > 0 else np.arange(full_m)
     dictionary = dictionary.restrict(keep) if keep.size < full_m else dictionary
     m = dictionary.n_points
-    kinds = obs.distinct_kinds if dictionary.rings is not None else ()
+    if rings not in ("device", "summed"):
+        raise InputError(f"rings: expected 'device' or 'summed', got {rings!r}")
+    per_device = rings == "device"
+    if per_device and len(obs.device_images) != obs.n_w:
+        raise InputError("rings='device' needs the per-device ring images (obs.device_images)")
+    kinds: tuple[int, ...] = ()
+    if dictionary.rings is not None:
+        kinds = obs.kinds if per_device else obs.distinct_kinds
     x1 = np.zeros((len(kinds), m))
     lam1 = 0.0
     if kinds and obs.n_w > 0:
         # Step 1: x_RGBW = argmin ‖b − Ax‖ s.t. ‖x‖₁ = N, x ≥ 0
-        p1 = dictionary.problem(F, obs.W, kinds)
-        s1 = solve_lasso_sum(p1, float(obs.n_w), solver)
-        x1 = s1.x.reshape(len(kinds), m)
+        imgs = obs.device_images if per_device else None
+        p1: QuadProblem = dictionary.problem(F, obs.W, kinds, device_images=imgs)
+        sel = None
+        if per_device and device_prior > 0:
+            sel = _prior_atoms(dictionary, obs, kinds, device_prior)
+            p1 = SubsetProblem(p1, sel)
+        ws = None
+        if per_device and working > 0 and sel is None:
+            # first working set: the `working` best-correlated atoms of each device
+            cb = p1.c0.reshape(len(kinds), m)
+            top = np.argsort(-cb, axis=1)[:, :working]
+            ws = (top + m * np.arange(len(kinds))[:, None]).ravel()
+        s1 = solve_lasso_sum(p1, float(obs.n_w), solver, ws)
+        xs = s1.x
+        if sel is not None:
+            xs = np.zeros(len(kinds) * m)
+            xs[sel] = s1.x
+        x1 = xs.reshape(len(kinds), m)
         lam1 = s1.lam
     # Step 2: b ← b − A x_RGBW (its foreground part: the ring part is not used by step 3)
     per_point = x1.sum(axis=0)

@@ -12,12 +12,12 @@ the people who send no W data; the other kinds are the incomplete atoms of the a
 the noise detector left. Kinds are chosen per frame (those that occur), so the ring part is
 never built for the 2^n_antennas − 1 subsets that do not. Atom index = ``kind_position · m + p``.
 
-Expected foreground. The person model's rectangle is the bounding box of a standing box seen
-obliquely; a real silhouette fills well under half of it (κ ≈ 0.43 measured on a calibration
-walk). An atom is the *expected* observation, so its rectangle pixels have the value κ, not 1:
-then one person is one unit of x (the least-squares coefficient of a lone person is 1), which
-Algorithm 1's ‖x‖₁ = N and the detection threshold both rely on. With binary atoms a person
-would weigh about 0.4 and N units of mass could only be spent on ghosts.
+Expected foreground. The person model's rectangle is the bounding box of a camera-facing
+rectangle of the person's width; a real silhouette fills about half of it (κ ≈ 0.53 measured
+on a calibration walk). An atom is the *expected* observation, so its rectangle pixels have
+the value κ, not 1: then one person is one unit of x (the least-squares coefficient of a lone
+person is 1), which Algorithm 1's ‖x‖₁ = N and the detection threshold both rely on. With
+binary atoms a person would weigh about κ and N units of mass could only be spent on ghosts.
 
 Scaling rings against pixels. Foreground rows count mask pixels (160 × 120 = 19 200 of them),
 ring rows count ground cells (6 400 at a 0.1 m step); a person's rectangle covers a few hundred
@@ -31,6 +31,11 @@ a typical person, whatever the resolutions. Without it the ring rows (10× more 
 alone and the foreground, the precise modality, would barely matter; with a small γ the W data
 would no longer separate people the camera cannot tell apart. The weight is a single scalar on
 all ring rows, so x keeps its meaning (x_p ≈ 1 per person) and ‖x‖₁ = N stays right.
+
+Per-device blocks (beyond the paper). The summed W cannot tell whose ring is whose. With
+``device_images`` the observation is ``b = [F; γW₁; …; γW_K]`` and the atom of (kind entry i,
+point p) is ``[κ·rect(p); γ·Σ_{j∈S_i} ring_j(p) in block i only]``: the ring part of the Gram
+matrix is zero between atoms of different blocks, the foreground part is unchanged.
 """
 
 from __future__ import annotations
@@ -47,10 +52,11 @@ from rgbw_service.localize.rings import RingTables
 FOREGROUND_ONLY = 0
 """The kind of the foreground-only atoms (no antenna)."""
 
-DEFAULT_FILL = 0.43
+DEFAULT_FILL = 0.53
 """κ: the median least-squares coefficient ⟨rect, F⟩ / ‖rect‖² of the person rectangle at the
-true position on a lone person's mask, measured on a simulated calibration walk (120 s, seed
-100, every 10th frame; ``docs/localization.md``)."""
+true position on a lone person's mask, measured on a simulated calibration walk (300 s, seed
+5, every 10th frame, 450 frames; quartiles 0.44–0.61) with the camera-facing person rectangles
+(``docs/localization.md``). It was 0.43 with the older, √2-too-wide rectangles."""
 
 
 class Dictionary:
@@ -152,57 +158,90 @@ class Dictionary:
         return M
 
     def problem(
-        self, F: np.ndarray, W: np.ndarray | None, kinds: Sequence[int]
+        self,
+        F: np.ndarray,
+        W: np.ndarray | None,
+        kinds: Sequence[int],
+        *,
+        device_images: Sequence[np.ndarray] | None = None,
     ) -> DictionaryProblem:
         """The quadratic data of ``min ½‖b − Ax‖²`` over the atoms of ``kinds``.
 
         Parameters
         ----------
         F : ndarray of shape (H, W): the foreground part of b (binary mask, or a residual)
-        W : ndarray of shape grid.shape: the ring part of b before weighting (None: zero)
+        W : ndarray of shape grid.shape: the ring part of b before weighting (None: zero);
+            ignored when ``device_images`` is given
         kinds : the kinds whose atoms form the columns, in this order
+        device_images : per-device ring blocks (module text, "Per-device blocks"): one ring
+            image of shape grid.shape per entry of ``kinds``; then b = [F; γW₁; …; γW_K] and
+            the atoms of ``kinds[i]`` have their ring part in block i only
         """
-        return DictionaryProblem(self, F, W, tuple(kinds))
+        return DictionaryProblem(self, F, W, tuple(kinds), device_images=device_images)
 
-    def matrix(self, kinds: Sequence[int]) -> np.ndarray:
-        """The explicit dictionary for ``kinds``: ndarray of shape (n_pix + n_cells, K·m).
+    def matrix(self, kinds: Sequence[int], *, per_device: bool = False) -> np.ndarray:
+        """The explicit dictionary for ``kinds``: dense ndarray of shape (n_pix + B·n_cells, K·m).
 
-        Dense; for tests and references on small sites only.
+        B = 1 (summed W, Eq. 7) or, with ``per_device``, B = K ring blocks (one per kind entry,
+        the kind-0 block stays empty). For tests and references on small sites only.
         """
         AF = self.fill * self.foreground.matrix().toarray()
         M = self.membership(kinds)
         m = self.n_points
+        K = len(kinds)
         n_cells = 0 if self.rings is None else self.rings.cell_bin.shape[1]
-        out = np.zeros((AF.shape[0] + n_cells, len(kinds) * m))
+        n_blocks = K if per_device else 1
+        out = np.zeros((AF.shape[0] + n_blocks * n_cells, K * m))
         g = np.sqrt(self.w_scale)
-        for i in range(len(kinds)):
+        for i in range(K):
             out[: AF.shape[0], i * m : (i + 1) * m] = AF
         if self.rings is not None and n_cells:
             for p in range(m):
                 R = self.rings.images(p).astype(float)  # (n_antennas, n_cells)
-                for i in range(len(kinds)):
-                    out[AF.shape[0] :, i * m + p] = g * (M[i] @ R)
+                for i in range(K):
+                    r0 = AF.shape[0] + (i if per_device else 0) * n_cells
+                    out[r0 : r0 + n_cells, i * m + p] = g * (M[i] @ R)
         return out
 
     def paint(self, weights: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """``A_F x`` (the foreground rows) for a sparse x: ndarray of shape (H, W)."""
         return self.fill * self.foreground.paint(weights, positions)
 
-    def observation_vector(self, F: np.ndarray, W: np.ndarray | None) -> np.ndarray:
-        """``b = [F; γW]`` (Eq. 7) as a vector of shape (n_pix + n_cells,)."""
+    def observation_vector(
+        self,
+        F: np.ndarray,
+        W: np.ndarray | None,
+        device_images: Sequence[np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """``b = [F; γW]`` (Eq. 7), or ``[F; γW₁; …; γW_K]`` with ``device_images``.
+
+        Returns a vector of shape (n_pix + B·n_cells,).
+        """
         n_cells = 0 if self.rings is None else self.rings.cell_bin.shape[1]
+        g = np.sqrt(self.w_scale)
+        if device_images is not None:
+            parts = [np.asarray(Wi, float).ravel() * g for Wi in device_images]
+            return np.concatenate([np.asarray(F, float).ravel(), *parts])
         w = np.zeros(n_cells) if W is None else np.asarray(W, float).ravel()
-        return np.concatenate([np.asarray(F, float).ravel(), np.sqrt(self.w_scale) * w])
+        return np.concatenate([np.asarray(F, float).ravel(), g * w])
 
 
 class DictionaryProblem:
     """:class:`~rgbw_service.localize.solvers.problem.QuadProblem` of a dictionary and b.
 
-    All products are closed forms (integral image, rectangle overlaps, ring tables).
+    All products are closed forms (integral image, rectangle overlaps, ring tables), computed
+    for whole blocks of atoms at once. With per-device blocks (``device_images``) the ring part
+    of ``(AᵀA)[(q, k), (p, i)]`` is zero unless k = i (different blocks do not overlap).
     """
 
     def __init__(
-        self, dictionary: Dictionary, F: np.ndarray, W: np.ndarray | None, kinds: tuple[int, ...]
+        self,
+        dictionary: Dictionary,
+        F: np.ndarray,
+        W: np.ndarray | None,
+        kinds: tuple[int, ...],
+        *,
+        device_images: Sequence[np.ndarray] | None = None,
     ) -> None:
         fg = dictionary.foreground
         F = np.asarray(F, dtype=np.float64)
@@ -211,6 +250,7 @@ class DictionaryProblem:
         self.dictionary = dictionary
         self.kinds = kinds
         self.M = dictionary.membership(kinds)
+        self.per_device = device_images is not None
         m = fg.size
         self._m = m
         kappa = dictionary.fill
@@ -219,9 +259,20 @@ class DictionaryProblem:
         c = np.tile(cF, len(kinds))
         bb = float(np.sum(F * F))
         g2 = dictionary.w_scale
-        if W is not None and dictionary.rings is not None and self.M.any():
+        rings = dictionary.rings
+        if device_images is not None:
+            if len(device_images) != len(kinds):
+                raise InputError("device_images: expected one ring image per kind entry")
+            if rings is not None:
+                for i, Wi in enumerate(device_images):
+                    Wf = np.asarray(Wi, dtype=np.float64)
+                    bb += g2 * float(np.sum(Wf * Wf))
+                    if self.M[i].any():
+                        U = rings.correlate(Wf)  # (n_antennas, m)
+                        c[i * m : (i + 1) * m] += g2 * (self.M[i] @ U)
+        elif W is not None and rings is not None and self.M.any():
             Wf = np.asarray(W, dtype=np.float64)
-            U = dictionary.rings.correlate(Wf)  # (n_antennas, m)
+            U = rings.correlate(Wf)  # (n_antennas, m)
             c = c + g2 * (self.M @ U).ravel()
             bb += g2 * float(np.sum(Wf * Wf))
         self._c0 = c
@@ -265,19 +316,83 @@ class DictionaryProblem:
         d = self.dictionary
         kr, uq, inv = self._rows(rows)
         ka, pa = self.split(atoms)
-        out = np.empty((kr.size, ka.size))
-        g2 = d.w_scale
+        rects = d.foreground.rects
+        r, q = rects[uq], rects[pa]  # (n_uq, 4), (n_atoms, 4)
+        du = np.minimum(r[:, None, 2], q[None, :, 2]) - np.maximum(r[:, None, 0], q[None, :, 0])
+        dv = np.minimum(r[:, None, 3], q[None, :, 3]) - np.maximum(r[:, None, 1], q[None, :, 1])
+        # (A_FᵀA_F)_qp = κ² · area(rect q ∩ rect p)
+        fgo = (self._k2 * (np.maximum(du, 0) * np.maximum(dv, 0))).astype(np.float64)
+        out = fgo[inv]
         rings = d.rings
-        has_rings = rings is not None and g2 > 0 and bool(self.M.any())
-        for i, (k, p) in enumerate(zip(ka, pa, strict=True)):
-            col = self._k2 * d.foreground.overlap(int(p), uq)
-            if rings is not None and has_rings and self.M[k].any():
-                H = np.zeros((d.n_antennas, uq.size))
-                for j in np.flatnonzero(self.M[k]):
-                    H += rings.overlap(int(p), int(j), uq)
-                # ring part per row kind: Σ_k∈S_row H[k]
-                ring = self.M @ H  # (n_kinds, n_unique)
-                out[:, i] = col[inv] + g2 * ring[kr, inv]
+        g2 = d.w_scale
+        Ma, Mr = self.M[ka], self.M[kr]  # antenna membership of columns / rows
+        if rings is None or g2 <= 0 or not Ma.any() or not Mr.any():
+            return np.asarray(out)
+        pb = rings.point_bin
+        n_a = rings.n_antennas
+        if self.per_device:
+            qr = uq[inv]
+            for b in np.unique(ka):
+                ri = np.flatnonzero(kr == b)
+                ai = np.flatnonzero(ka == b)
+                if ri.size == 0 or not self.M[b].any():
+                    continue
+                ants = [int(a) for a in np.flatnonzero(self.M[b])]
+                blk = np.zeros((ri.size, ai.size))
+                for ja in ants:
+                    bja = pb[ja, pa[ai]]
+                    for kb in ants:
+                        # ⟨ring_j(p), ring_k(q)⟩ = T_jk[bin_j(p), bin_k(q)]
+                        blk += rings.cross[ja, kb][bja[None, :], pb[kb, qr[ri]][:, None]]
+                out[np.ix_(ri, ai)] += g2 * blk
+            return np.asarray(out)
+        ring = np.zeros_like(out)
+        for j in range(n_a):
+            cj = Ma[:, j]
+            if not cj.any():
+                continue
+            bj = pb[j, pa]
+            for k in range(n_a):
+                rk = Mr[:, k]
+                if not rk.any():
+                    continue
+                # ⟨ring_j(p), ring_k(q)⟩ = T_jk[bin_j(p), bin_k(q)]
+                T = rings.cross[j, k][bj[None, :], pb[k, uq][:, None]]  # (n_uq, n_atoms)
+                ring += (rk[:, None] * T[inv]) * cj[None, :]
+        out += g2 * ring
+        return np.asarray(out)
+
+    def gram_dot(self, atoms: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``(AᵀA)[:, atoms] @ x`` for every atom, matrix-free: ndarray of shape (n_atoms,).
+
+        ``Aᵀ(A x)``: the foreground part paints x into the mask and box-sums it back, the ring
+        part rasterises each block's expected rings and correlates them (cost O(n_pix + m)
+        plus O(n_cells) per active atom, independent of the number of atoms).
+        """
+        d = self.dictionary
+        m = self._m
+        ka, pa = self.split(atoms)
+        xv = np.asarray(x, dtype=np.float64)
+        per_point = np.bincount(pa, xv, minlength=m)
+        on = np.flatnonzero(per_point)
+        img = d.foreground.paint(per_point[on], on) if on.size else np.zeros(d.foreground.shape)
+        out = np.tile(self._k2 * d.foreground.correlate(img), len(self.kinds))
+        rings = d.rings
+        g2 = d.w_scale
+        if rings is None or g2 <= 0 or not self.M.any():
+            return np.asarray(out)
+        blocks = range(len(self.kinds)) if self.per_device else range(1)
+        for b in blocks:
+            sel = (ka == b) if self.per_device else np.ones(ka.size, dtype=bool)
+            if not sel.any():
+                continue
+            R = np.zeros(rings.cell_bin.shape[1])
+            for kk, p, w in zip(ka[sel], pa[sel], xv[sel], strict=True):
+                if w != 0 and self.M[kk].any():
+                    R += w * (self.M[kk] @ rings.images(int(p)))
+            U = rings.correlate(R.reshape(rings.grid.shape))  # (n_antennas, m)
+            if self.per_device:
+                out[b * m : (b + 1) * m] += g2 * (self.M[b] @ U)
             else:
-                out[:, i] = col[inv]
-        return out
+                out += g2 * (self.M @ U).ravel()
+        return np.asarray(out)

@@ -30,7 +30,9 @@ from rgbw_service.stream.frames import FrameBundle
 class Params:
     """Tunables shared by the sparse methods (documented in ``docs/localization.md``).
 
-    Chosen on a development scene (seed 1, calibration seed 100) that no experiment uses.
+    Chosen on a development scene (seed 1, calibration seed 100) that no experiment uses;
+    ``fill`` (κ) re-measured on calibration seed 5 with the camera-facing rectangles;
+    ``device_ring_weight`` is the ``ring_weight`` of ``cascade-device`` (not tuned).
     """
 
     noise: float = 0.25
@@ -39,10 +41,15 @@ class Params:
     min_support: float = 0.15
     threshold: float = 0.5
     radius: float = 0.4
+    device_ring_weight: float = 0.2
 
 
 def _cascade(d: Dictionary, o: Observation, p: Params) -> np.ndarray:
-    return cascade(d, o, noise=p.noise, min_support=p.min_support).occupancy
+    return cascade(d, o, noise=p.noise, min_support=p.min_support, rings="summed").occupancy
+
+
+def _cascade_device(d: Dictionary, o: Observation, p: Params) -> np.ndarray:
+    return cascade(d, o, noise=p.noise, min_support=p.min_support, rings="device").occupancy
 
 
 METHODS: Mapping[str, tuple[bool, Callable[[Dictionary, Observation, Params], np.ndarray]]] = {
@@ -51,6 +58,7 @@ METHODS: Mapping[str, tuple[bool, Callable[[Dictionary, Observation, Params], np
     "scoop": (False, lambda d, o, p: scoop(d, o)),
     "rgbw-asp": (True, lambda d, o, p: rgbw_asp(d, o, noise=p.noise, min_support=p.min_support)),
     "cascade": (True, _cascade),
+    "cascade-device": (True, _cascade_device),
 }
 """name → (uses W, solver)."""
 
@@ -90,7 +98,11 @@ class SparseLocalizer:
             site,
             bounds,
             camera=self.camera.id,
-            ring_weight=self.params.ring_weight,
+            ring_weight=(
+                self.params.device_ring_weight
+                if method == "cascade-device"
+                else self.params.ring_weight
+            ),
             fill=self.params.fill,
         )
         self.pipeline = WPipeline(site, model) if self.uses_w and model else None
@@ -109,7 +121,10 @@ class SparseLocalizer:
         silent = sum(1 for a in ants if not a)
         if silent:
             self.counters["device-frame: no clean antenna (left to step 3)"] += silent
-        return make_observation(self.dictionary, frame.mask, fw.image, ants, len(frame.devices))
+        imgs = [d.image for d in fw.devices]
+        return make_observation(
+            self.dictionary, frame.mask, fw.image, ants, len(frame.devices), imgs
+        )
 
     def occupancy(self, frame: FrameBundle) -> np.ndarray:
         """x summed per candidate point: ndarray of shape (m,)."""

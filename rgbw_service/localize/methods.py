@@ -37,7 +37,18 @@ _ENTRIES = (
     ),
     ("asp", "RGB only: BPDN by nonnegative homotopy (active set, [15])", False, "RGB only"),
     ("rgbw-asp", "RGB-W: one BPDN on the multi-modal dictionary, no cascade", True, "RGB-W"),
-    ("cascade", "RGB-W: Algorithm 1, sum-constrained Lasso then BPDN (ours)", True, "RGB-W"),
+    (
+        "cascade",
+        "RGB-W: Algorithm 1 as in the paper (summed ring image W, Eq. 7)",
+        True,
+        "RGB-W",
+    ),
+    (
+        "cascade-device",
+        "RGB-W: Algorithm 1 with one ring block per device (experimental, beyond the paper)",
+        True,
+        "RGB-W",
+    ),
 )
 
 for _name, _summary, _needs, _family in _ENTRIES:

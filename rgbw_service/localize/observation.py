@@ -9,6 +9,9 @@ RGB-W Lasso. A device whose every antenna was classified noisy is heard but draw
 RGB-W atom for it would predict ring mass that W does not have. We therefore count in N only the
 devices with at least one clean ring (``n_w``), and leave the others to the foreground step
 (step 3), like people without a phone. ``n_heard`` keeps the paper's count.
+
+Per-device images. Besides the summed W, the observation may carry every device's own ring image
+(``device_images``, same order as ``kinds``) for the per-device ring blocks of the cascade.
 """
 
 from __future__ import annotations
@@ -32,12 +35,15 @@ class Observation:
     W : float ndarray of shape (ny, nx), the ring image (zeros without W data)
     kinds : antenna-subset bit mask of each device with at least one clean ring
     n_heard : number of device ids heard in the window
+    device_images : the ring image of each device of ``kinds`` (same order), each a float ndarray
+        of shape (ny, nx); empty when only the summed W is known
     """
 
     F: np.ndarray
     W: np.ndarray
     kinds: tuple[int, ...]
     n_heard: int
+    device_images: tuple[np.ndarray, ...] = ()
 
     @property
     def n_w(self) -> int:
@@ -56,6 +62,7 @@ def make_observation(
     W: np.ndarray | None = None,
     device_antennas: Sequence[Sequence[str]] = (),
     n_heard: int | None = None,
+    device_images: Sequence[np.ndarray] | None = None,
 ) -> Observation:
     """Validate a frame's inputs against the dictionary and build its :class:`Observation`.
 
@@ -66,6 +73,8 @@ def make_observation(
     W : ndarray of shape (ny, nx), the ring image; None for no W data
     device_antennas : for each device heard, the ids of its clean antennas (may be empty)
     n_heard : devices heard (default ``len(device_antennas)``)
+    device_images : the ring image of each device of ``device_antennas`` (same order), each of
+        shape (ny, nx); enables the per-device ring blocks of the cascade
 
     Raises
     ------
@@ -98,5 +107,23 @@ def make_observation(
                 raise InputError(f"W: expected shape {grid_shape}, got {Wf.shape}")
             if not np.all(np.isfinite(Wf)) or (Wf < 0).any():
                 raise InputError("W: expected finite, nonnegative ring counts")
+    per_dev: tuple[np.ndarray, ...] = ()
+    if device_images is not None:
+        if dictionary.rings is None:
+            raise InputError("device_images given, but the dictionary has no ring atoms")
+        if len(device_images) != len(device_antennas):
+            raise InputError("device_images: expected one ring image per device_antennas entry")
+        grid_shape = dictionary.rings.grid.shape
+        imgs = []
+        for a, img in zip(device_antennas, device_images, strict=True):
+            if len(a) == 0:
+                continue
+            Di = np.asarray(img, dtype=np.float64)
+            if Di.shape != grid_shape:
+                raise InputError(f"device_images: expected shape {grid_shape}, got {Di.shape}")
+            if not np.all(np.isfinite(Di)) or (Di < 0).any():
+                raise InputError("device_images: expected finite, nonnegative ring counts")
+            imgs.append(Di)
+        per_dev = tuple(imgs)
     heard = len(device_antennas) if n_heard is None else int(n_heard)
-    return Observation(F=F, W=Wf, kinds=kinds, n_heard=heard)
+    return Observation(F=F, W=Wf, kinds=kinds, n_heard=heard, device_images=per_dev)

@@ -73,6 +73,14 @@ def _segment_stop_residual(R0: float, a1: float, a2: float, eps_sq: float) -> fl
     return float((-a1 - np.sqrt(disc)) / a2)
 
 
+def _inverse(G: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive (semi)definite matrix, pseudo-inverse if singular."""
+    try:
+        return np.asarray(np.linalg.inv(G))
+    except np.linalg.LinAlgError:
+        return np.asarray(np.linalg.pinv(G))
+
+
 def _run(
     problem: QuadProblem,
     rows: np.ndarray,
@@ -103,6 +111,8 @@ def _run(
     buf[:, 0] = problem.columns(rows[[j0]], rows)[:, 0]
     x = np.zeros(1)
     c = c0.copy()  # c = c0 − (G + τI) x, kept in step with x
+    # Ginv = (G + τI)_SS⁻¹, updated by bordering (join) and Schur complement (leave): O(k²)
+    Ginv = np.array([[1.0 / (buf[j0, 0] + tau)]])
     banned = -1
     it = 0
     reached = False
@@ -111,14 +121,12 @@ def _run(
         k = len(act)
         cols = buf[:, :k]
         A = np.asarray(act)
-        G_SS = cols[A] + tau * np.eye(k)
-        try:
-            d = np.linalg.solve(G_SS, np.ones(k))
-        except np.linalg.LinAlgError:
-            d = np.linalg.lstsq(G_SS, np.ones(k), rcond=None)[0]
-        if it % 25 == 0:  # resynchronise against drift
+        if it % 50 == 0:  # resynchronise against drift
             c = c0 - cols @ x
             c[A] -= tau * x
+            Ginv = _inverse(cols[A] + tau * np.eye(k))
+        # (G + τI)_SS d = 1
+        d = Ginv.sum(axis=1)
         a = cols @ d
         a[A] += tau * d
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -161,6 +169,10 @@ def _run(
             buf[:, k_drop : k - 1] = buf[:, k_drop + 1 : k]
             if not act:
                 break
+            # inverse of the principal submatrix without k_drop: E − f fᵀ / g
+            keep = np.delete(np.arange(k), k_drop)
+            f = Ginv[keep, k_drop]
+            Ginv = Ginv[np.ix_(keep, keep)] - np.outer(f, f) / Ginv[k_drop, k_drop]
         else:
             if k == cap:
                 cap *= 2
@@ -169,7 +181,20 @@ def _run(
                 buf = nb
             act.append(j_join)
             x = np.append(x, 0.0)
-            buf[:, k] = problem.columns(rows[[j_join]], rows)[:, 0]
+            col = problem.columns(rows[[j_join]], rows)[:, 0]
+            buf[:, k] = col
+            # bordered inverse: u = Ginv g, σ = γ + τ − gᵀu
+            g = col[A]
+            u = Ginv @ g
+            sigma = float(col[j_join] + tau - g @ u)
+            if sigma <= 1e-12 * max(1.0, float(col[j_join])):
+                Ginv = _inverse(buf[np.asarray(act), : k + 1] + tau * np.eye(k + 1))
+            else:
+                Gn = np.empty((k + 1, k + 1))
+                Gn[:k, :k] = Ginv + np.outer(u, u) / sigma
+                Gn[:k, k] = Gn[k, :k] = -u / sigma
+                Gn[k, k] = 1.0 / sigma
+                Ginv = Gn
     cols = buf[:, : len(act)]
     A = np.asarray(act, dtype=np.int64)
     R = float(bb - 2.0 * c0[A] @ x + x @ cols[A] @ x) if A.size else bb
@@ -190,6 +215,7 @@ def positive_homotopy(
     lam_min: float | None = None,
     screen: float = 0.3,
     max_iter: int = 1000,
+    working: np.ndarray | None = None,
 ) -> HomotopyResult:
     """Follow the nonnegative Lasso path of ``problem`` to a stopping rule.
 
@@ -201,6 +227,10 @@ def positive_homotopy(
     lam_min : lowest λ followed (default 0 for BPDN, −inf for ``target_sum``)
     screen : first-round screening threshold θ as a share of ``max(Aᵀb)`` (0: no screening)
     max_iter : most segments per round
+    working : int ndarray, a first working set of atoms (replaces the screening threshold):
+        the homotopy runs on it, the exact correlations of all other atoms are checked at the
+        end (``problem.gram_dot`` when the problem has it), and every violator joins the set
+        for another round, so the result is the same as without it
 
     Returns
     -------
@@ -216,14 +246,30 @@ def positive_homotopy(
         return HomotopyResult(np.zeros(0), 0.0, problem.bb, False, 0, 0)
     theta = screen * float(c0.max()) if screen > 0 else -np.inf
     total = 0
+    gram_dot = getattr(problem, "gram_dot", None)
+    ws = None if working is None else np.unique(np.asarray(working, dtype=np.int64))
     while True:
-        rows = np.flatnonzero(c0 >= theta)
+        rows = np.flatnonzero(c0 >= theta) if ws is None else ws
         act, xa, lam, R, reached, it = _run(
             problem, rows, target_sum=target_sum, eps_sq=eps_sq, lam_min=floor, max_iter=max_iter
         )
         total += it
         if rows.size == n:
             break
+        if ws is not None:
+            # KKT of the left-out atoms: c_j = c0_j − (G x)_j ≤ λ
+            if gram_dot is not None:
+                c_all = c0 - (gram_dot(act, xa) if act.size else 0.0)
+            else:
+                c_all = c0 - (problem.columns(act) @ xa if act.size else 0.0)
+            out = np.ones(n, dtype=bool)
+            out[ws] = False
+            viol = np.flatnonzero(out & (c_all > lam + 1e-9 * max(1.0, abs(lam))))
+            if viol.size == 0:
+                break
+            # the strongest violators join (all of them would swamp the set on a poor start)
+            ws = np.union1d(ws, viol[np.argsort(-c_all[viol])[: max(ws.size // 2, 32)]])
+            continue
         # certify the screened-out atoms: c_j ≤ c0_j ≤ λ means zero at the optimum
         out = np.ones(n, dtype=bool)
         out[rows] = False

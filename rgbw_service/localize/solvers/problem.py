@@ -124,3 +124,42 @@ def residual_sq(problem: QuadProblem, x: np.ndarray) -> float:
     xs = x[nz]
     Gss = problem.columns(nz, nz)
     return float(problem.bb - 2.0 * problem.c0[nz] @ xs + xs @ Gss @ xs)
+
+
+class SubsetProblem:
+    """The problem restricted to a subset of the atoms of another :class:`QuadProblem`.
+
+    Parameters
+    ----------
+    base : the full problem
+    atoms : int ndarray of shape (k,), the atoms of ``base`` kept, in this order
+    """
+
+    def __init__(self, base: QuadProblem, atoms: np.ndarray) -> None:
+        self.base = base
+        self.atoms = np.asarray(atoms, dtype=np.int64)
+        self._c0: np.ndarray = np.asarray(base.c0[self.atoms])
+        self._key: tuple[object, np.ndarray] | None = None
+
+    @property
+    def n_atoms(self) -> int:
+        return int(self.atoms.size)
+
+    @property
+    def c0(self) -> np.ndarray:
+        return self._c0
+
+    @property
+    def bb(self) -> float:
+        return self.base.bb
+
+    @property
+    def ridge(self) -> float:
+        return self.base.ridge
+
+    def columns(self, atoms: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        # keep the identity of the mapped row array stable (the base may cache on it)
+        if self._key is None or self._key[0] is not rows:
+            mapped = self.atoms if rows is None else self.atoms[np.asarray(rows, dtype=np.int64)]
+            self._key = (rows, mapped)
+        return self.base.columns(self.atoms[np.asarray(atoms, dtype=np.int64)], self._key[1])
