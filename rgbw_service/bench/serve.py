@@ -125,6 +125,90 @@ def _percentiles(ms: list[float]) -> dict[str, float]:
     }
 
 
+def _retimed(items: list[tuple[int, str, bytes]], start_ms: int) -> list[tuple[int, str, bytes]]:
+    """Capture times shifted so that the first record is at ``start_ms`` (about when it will be
+    published), as a live camera and live phones would stamp them."""
+    if not items:
+        return items
+    off = start_ms - items[0][0]
+    out = []
+    for t, key, data in items:
+        p = codec.unpack(data)
+        p["t"] = t + off
+        out.append((t + off, key, codec.pack(p)))
+    return out
+
+
+def _looped(
+    items: list[tuple[int, str, bytes]], minutes: float | None
+) -> Iterator[tuple[int, str, bytes]]:
+    """The schedule, repeated with times shifted by its span until ``minutes`` have passed."""
+    yield from items
+    if minutes is None or not items:
+        return
+    span = items[-1][0] - items[0][0] + 67
+    total = minutes * 60_000
+    k = 1
+    while k * span < total:
+        for t, key, data in items:
+            p = codec.unpack(data)
+            p["t"] = t + k * span
+            yield t + k * span, key, codec.pack(p)
+        k += 1
+
+
+def _site_copy(prep: Prepared, k: int, workdir: Path) -> tuple[Path, str, Path]:
+    """A copy of the site with the id suffixed by ``k`` (one daemon per copy) and a radio
+    model fitted for it on the same calibration walk (models are tied to their site)."""
+    from rgbw_service.radio.model import fit_model
+    from rgbw_service.radio.samples import labelled_samples
+    from rgbw_service.site.model import load_site
+
+    site = load_site(prep.site)
+    name = f"{site.site}{k}"
+    copy = site.model_copy(update={"site": name})
+    path = workdir / f"site-{name}.json"
+    path.write_text(copy.to_json())
+    model = workdir / f"model-{name}.rgbw"
+    if not model.exists():
+        fit_model(copy, labelled_samples(Recording(workdir / "calib"))).save(model)
+    return path, name, model
+
+
+def _daemon(
+    site: Path,
+    model: Path,
+    *,
+    method: str,
+    ident: str,
+    wait_ms: int,
+    ports: list[int],
+    fixed_wait: bool,
+) -> subprocess.Popen[bytes]:
+    cmd = [
+        sys.executable,
+        "-m",
+        "rgbw_service.cli.serve",
+        "--site",
+        str(site),
+        "--model",
+        str(model),
+        "--method",
+        method,
+        "--id",
+        ident,
+        "--wait-ms",
+        str(wait_ms),
+        "--listen",
+        f"tcp/127.0.0.1:{free_port()}",
+        "--no-multicast-scouting",
+        *(["--fixed-wait"] if fixed_wait else []),
+    ]
+    for p in ports:
+        cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
+    return subprocess.Popen(cmd, env=dict(os.environ))
+
+
 def run_latency(
     prep: Prepared,
     *,
@@ -134,45 +218,39 @@ def run_latency(
     seconds: float | None,
     seed: int,
     fixed_wait: bool = False,
+    cameras: int = 1,
+    minutes: float | None = None,
 ) -> dict[str, Any]:
-    """One run: replay at real pace, measure both paths, query the daemon's counters."""
+    """One run: ``cameras`` sites (one daemon each) replayed at real pace; latency measured on
+    the first; every daemon's counters and memory queried at the end."""
     rec = Recording(prep.recording)
-    items = list(schedule(rec, extra_devices=extra_devices, rate_hz=5.0, seed=seed))
+    base = list(schedule(rec, extra_devices=extra_devices, rate_hz=5.0, seed=seed))
     if seconds is not None:
-        items = [it for it in items if it[0] - items[0][0] <= seconds * 1000]
+        base = [it for it in base if it[0] - base[0][0] <= seconds * 1000]
     p_src, p_con = free_port(), free_port()
-    env = dict(os.environ)
-    serve = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "rgbw_service.cli.serve",
-            "--site",
-            str(prep.site),
-            "--model",
-            str(prep.model),
-            "--method",
-            method,
-            "--id",
-            "bench",
-            "--wait-ms",
-            str(wait_ms),
-            "--connect",
-            f"tcp/127.0.0.1:{p_src}",
-            "--connect",
-            f"tcp/127.0.0.1:{p_con}",
-            "--listen",
-            f"tcp/127.0.0.1:{free_port()}",
-            "--no-multicast-scouting",
-        ],
-        env=env,
-    )
+    work = prep.site.parent.parent
+    sites = [_site_copy(prep, k, work) for k in range(cameras)]
+    old = f"rgbw/{rec.site.site}/"
+    daemons = [
+        _daemon(
+            path,
+            model,
+            method=method,
+            ident=f"bench{k}",
+            wait_ms=wait_ms,
+            ports=[p_src, p_con],
+            fixed_wait=fixed_wait,
+        )
+        for k, (path, _, model) in enumerate(sites)
+    ]
     sent: dict[int, int] = {}
     bare: list[float] = []
     served: list[float] = []
     lock = threading.Lock()
-    site = rec.site.site
+    site0 = sites[0][1]
     cam = rec.site.cameras[0].id
+    statuses: list[dict[str, Any]] = []
+    n_rss = n_frames = 0
     try:
         with (
             zenoh.open(build_config(_settings(p_src, []))) as src,
@@ -194,55 +272,82 @@ def run_latency(
                         served.append((now - sent[t]) / 1e6)
 
             subs = [
-                con.declare_subscriber(keys.fg(site, cam), on_fg),
-                con.declare_subscriber(keys.occupancy(site), on_occ),
+                con.declare_subscriber(keys.fg(site0, cam), on_fg),
+                con.declare_subscriber(keys.occupancy(site0), on_occ),
             ]
-            alive = con.liveliness().declare_subscriber(f"rgbw/{site}/alive/serve/bench")
-            alive.recv()  # the daemon is up
-            fg_pub = src.declare_publisher(keys.fg(site, cam))
-            deadline = time.monotonic() + 20
-            while not cast(Any, fg_pub).matching_status.matching and time.monotonic() < deadline:
-                time.sleep(0.01)
-            pubs: dict[str, zenoh.Publisher] = {keys.fg(site, cam): fg_pub}
-            mem_start = rss_mb(serve.pid)
-            start = time.monotonic()
-            t0 = items[0][0]
-            for t, key, data in items:
+            for k, (_, name, _m) in enumerate(sites):
+                alive = con.liveliness().declare_subscriber(
+                    f"rgbw/{name}/alive/serve/bench{k}", history=True
+                )
+                alive.recv()  # that daemon is up
+                undeclare(alive)
+            pubs: dict[str, zenoh.Publisher] = {}
+            for _, name, _m in sites:
+                key = keys.fg(name, cam)
+                pubs[key] = src.declare_publisher(key)
+                deadline = time.monotonic() + 20
+                while (
+                    not cast(Any, pubs[key]).matching_status.matching
+                    and time.monotonic() < deadline
+                ):
+                    time.sleep(0.01)
+            mem_start = [rss_mb(d.pid) for d in daemons]
+            base = _retimed(base, time.time_ns() // 1_000_000 + 100)
+            start = time.monotonic() + 0.1
+            t0 = base[0][0]
+            fg0 = keys.fg(site0, cam)
+            for t, key0, data in _looped(base, minutes):
                 due = start + (t - t0) / 1000.0
                 wait = due - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
-                pub = pubs.get(key)
-                if pub is None:
-                    pub = pubs[key] = src.declare_publisher(key)
-                if key.endswith("/fg"):
-                    with lock:
-                        sent[t] = time.time_ns()
-                pub.put(data)
+                for _, name, _m in sites:
+                    key = key0.replace(old, f"rgbw/{name}/", 1)
+                    pub = pubs.get(key)
+                    if pub is None:
+                        pub = pubs[key] = src.declare_publisher(key)
+                    if key == fg0:
+                        with lock:
+                            sent[t] = time.time_ns()
+                    pub.put(data)
+                if "/rss/" in key0:
+                    n_rss += 1
+                else:
+                    n_frames += 1
             time.sleep(1.0)
-            mem_end = rss_mb(serve.pid)
-            status: dict[str, Any] = {}
-            for r in con.get(keys.status(site, "serve", "bench"), timeout=5.0):
-                if r.ok is not None:
-                    status = codec.unpack(r.ok.payload.to_bytes())
-            for s in subs:
-                undeclare(s)
-            undeclare(alive)
+            mem_end = [rss_mb(d.pid) for d in daemons]
+            for k, (_, name, _m) in enumerate(sites):
+                for r in con.get(keys.status(name, "serve", f"bench{k}"), timeout=5.0):
+                    if r.ok is not None:
+                        statuses.append(codec.unpack(r.ok.payload.to_bytes()))
+            for sub in subs:
+                undeclare(sub)
             for pub in pubs.values():
                 undeclare(pub)
     finally:
-        serve.terminate()
-        serve.wait(timeout=20)
-    n_rss = sum(1 for _, k, _ in items if "/rss/" in k)
-    frames = sum(1 for _, k, _ in items if k.endswith("/fg"))
+        for d in daemons:
+            d.terminate()
+        for d in daemons:
+            d.wait(timeout=20)
+    first = statuses[0] if statuses else {}
     return {
-        "frames_sent": frames,
+        "cameras": cameras,
+        "frames_sent": n_frames,
         "rss_sent": n_rss,
         "bare_ms": _percentiles(bare),
         "served_ms": _percentiles(served),
-        "serve_counters": status.get("counters", {}),
-        "rss_delay_ms": status.get("rss_delay_ms"),
-        "serve_mem_mb": {"start": mem_start, "end": mem_end},
+        "serve_counters": first.get("counters", {}),
+        "rss_delay_ms": first.get("rss_delay_ms"),
+        "per_camera": [
+            {
+                "published": st.get("counters", {}).get("frames_published", 0),
+                "skipped": st.get("counters", {}).get("frames_skipped", 0),
+                "rss_received": st.get("counters", {}).get("rss_received", 0),
+            }
+            for st in statuses
+        ],
+        "serve_mem_mb": {"start": mem_start[0], "end": mem_end[0]},
+        "mem_mb_per_camera": list(zip(mem_start, mem_end, strict=True)),
     }
 
 
@@ -253,6 +358,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default="cascade")
     p.add_argument("--wait-ms", type=int, default=150)
     p.add_argument("--fixed-wait", action="store_true", help="rgbw-serve --fixed-wait")
+    p.add_argument("--cameras", type=int, default=1, help="sites served at once, one daemon each")
+    p.add_argument(
+        "--minutes", type=float, default=None, help="loop the scene this long (memory run)"
+    )
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--workdir", type=Path, default=None, help="cache the simulated scenes here")
     p.add_argument("--json", action="store_true")
@@ -271,6 +380,8 @@ def run(args: argparse.Namespace) -> int:
         seconds=args.seconds,
         seed=args.seed,
         fixed_wait=args.fixed_wait,
+        cameras=args.cameras,
+        minutes=args.minutes,
     )
     res["machine"] = machine_info()
     res["settings"] = {
@@ -302,6 +413,12 @@ def run(args: argparse.Namespace) -> int:
         f"target p99 ≤ 1.5 × bare p99 + wait = {res['target_p99_ms']:.1f} ms: "
         f"{'met' if ok else 'NOT met'}"
     )
+    for k, pc in enumerate(res["per_camera"]):
+        m0, m1 = res["mem_mb_per_camera"][k]
+        print(
+            f"camera {k}: published {pc['published']}, skipped {pc['skipped']}, "
+            f"rss received {pc['rss_received']}, memory {m0:.0f} → {m1:.0f} MiB"
+        )
     c = res["serve_counters"]
     print(
         f"serve: published {c.get('frames_published', 0)}, skipped {c.get('frames_skipped', 0)}, "

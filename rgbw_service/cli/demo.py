@@ -18,7 +18,12 @@ def register(sub: Any) -> None:
     p.add_argument("--people", type=int, default=10)
     p.add_argument("--seconds", type=float, default=20.0, help="length of the live scene")
     p.add_argument("--seed", type=int, default=7, help="scene seed (the calibration uses another)")
-    p.add_argument("--method", default="cascade", help="localization method")
+    p.add_argument(
+        "--method",
+        default="ring-only",
+        help="localization method (default ring-only: the best measured method that keeps up "
+        "in real time here; the paper's cascade runs at about 1 frame/s, see the README)",
+    )
     p.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="pictures here")
     p.add_argument("--json", action="store_true", help="print the final figures as JSON")
     p.set_defaults(func=run)

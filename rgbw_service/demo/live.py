@@ -64,7 +64,7 @@ def run_demo(
     seconds: float = 20.0,
     seed: int = 7,
     calib_seed: int = 1007,
-    method: str = "cascade",
+    method: str = "ring-only",
     out: Path | None = None,
 ) -> dict[str, Any]:
     """Run the live demo; returns the final figures (also printed by the CLI)."""
