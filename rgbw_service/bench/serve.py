@@ -296,7 +296,12 @@ def run_latency(
             start = time.monotonic() + 0.1
             t0 = base[0][0]
             fg0 = keys.fg(site0, cam)
+            mem_trace: list[tuple[float, float]] = []  # (s since start, MiB) of the first daemon
+            next_mem = 0.0
             for t, key0, data in _looped(base, minutes):
+                if time.monotonic() - start >= next_mem:
+                    mem_trace.append((round(next_mem), rss_mb(daemons[0].pid)))
+                    next_mem += 30.0
                 due = start + (t - t0) / 1000.0
                 wait = due - time.monotonic()
                 if wait > 0:
@@ -348,6 +353,7 @@ def run_latency(
         ],
         "serve_mem_mb": {"start": mem_start[0], "end": mem_end[0]},
         "mem_mb_per_camera": list(zip(mem_start, mem_end, strict=True)),
+        "mem_trace_mb": mem_trace,
     }
 
 
@@ -419,6 +425,9 @@ def run(args: argparse.Namespace) -> int:
             f"camera {k}: published {pc['published']}, skipped {pc['skipped']}, "
             f"rss received {pc['rss_received']}, memory {m0:.0f} → {m1:.0f} MiB"
         )
+    if len(res["mem_trace_mb"]) > 2:
+        trace = ", ".join(f"{t:.0f}s {m:.0f}" for t, m in res["mem_trace_mb"])
+        print(f"memory of camera 0's daemon, MiB: {trace}")
     c = res["serve_counters"]
     print(
         f"serve: published {c.get('frames_published', 0)}, skipped {c.get('frames_skipped', 0)}, "
