@@ -156,44 +156,35 @@ def preset_blocks(preset: Preset) -> dict[str, BaseModel]:
             phone_z_max=1.3,
         )
     elif preset == "outdoor":
-        fg = ForegroundParams(
-            shadow_prob=0.8,
-            shadow_length=0.9,
-            hole_rate=0.010,
-            hole_radius_px=2.5,
-            boundary_flip=0.3,
-            miss_prob=0.03,
-            speckle_prob=0.004,
-            close_px=3,
-            blob_rate=0.6,
-            blob_mean_s=1.0,
-            blob_max_px=6.0,
+        # The courtyard differs from the building only in these: sun shadows, more false blobs
+        # (moving shade), milder multipath and a steadier channel.
+        indoor = preset_blocks("indoor")
+        fg = ForegroundParams.model_validate(
+            {
+                **indoor["foreground"].model_dump(),
+                "shadow_prob": 0.8,
+                "shadow_length": 0.9,
+                "hole_rate": 0.010,
+                "boundary_flip": 0.3,
+                "speckle_prob": 0.004,
+                "blob_rate": 0.6,
+                "blob_mean_s": 1.0,
+            }
         )
-        radio = RadioParams(
-            rss0_bias=3.9,
-            rss0_spread=2.0,
-            beta_true=2.6,
-            beta_spread=0.15,
-            aniso_db=3.0,
-            phone_sd=3.0,
-            body_db=8.0,
-            person_db=3.0,
-            crowd_max_db=10.0,
-            shadow_sd=3.5,
-            shadow_tau_s=4.0,
-            rician_k_db=6.0,
-            burst_rate=0.05,
-            burst_mean_s=1.0,
-            burst_scale_db=6.0,
-            burst_dof=3.0,
-            burst_neg=0.6,
-            rate_min_hz=2.0,
-            rate_max_hz=5.0,
-            jitter=0.15,
-            drop_prob=0.06,
-            floor_dbm=-100.0,
-            phone_z_min=0.8,
-            phone_z_max=1.3,
+        radio = RadioParams.model_validate(
+            {
+                **indoor["radio"].model_dump(),
+                "rss0_bias": 3.9,
+                "beta_true": 2.6,
+                "shadow_sd": 3.5,
+                "shadow_tau_s": 4.0,
+                "rician_k_db": 6.0,
+                "burst_rate": 0.05,
+                "burst_mean_s": 1.0,
+                "burst_scale_db": 6.0,
+                "burst_dof": 3.0,
+                "drop_prob": 0.06,
+            }
         )
     else:  # pragma: no cover - guarded by the Literal type
         raise ValueError(f"preset: expected 'indoor' or 'outdoor', got {preset!r}")
