@@ -3,15 +3,23 @@
 Simulated frames of the default site (8 × 8 m, 160 × 120 mask, 4 antennas); the radio model is
 fitted on a short calibration walk of another seed. Reported: the per-frame time at 12 people
 on the 0.1 m grid, its growth with the number of people and the grid step, the dictionary build
-time and memory, and the ratio to the OSQP reference path on the same frames. The reference
-builds dense Gram matrices, so the ratio is measured on a coarser grid (``--ref-step``) where
-it fits in memory; both paths solve the identical problems there.
+time and memory, and the ratio to the OSQP reference path on the same frames.
+
+Times are the median over frames of both the wall clock and the process CPU time: on a shared
+machine the wall clock also counts the time other jobs hold the core, the CPU time is what
+one core spends on a frame (the load average is printed with the figures). The reference runs
+at the full size by default (``--ref-step`` 0.1 m, the main grid): both paths solve the same
+candidate-restricted problems (``min_support``, part of the method), the reference with OSQP on
+the dense Gram matrix of the restricted atoms (step 1 is dense: rings overlap everywhere) and a
+sparse one for step 3. Peak RSS is read before the reference runs (its dense matrices are not
+the localizer's memory).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import tempfile
 import time
@@ -50,14 +58,16 @@ def _frames(workdir: Path, people: int, step: float, n: int) -> list[FrameBundle
     return list(iter_frames(rec))[-n:]
 
 
-def _time_frames(loc: SparseLocalizer, frames: list[FrameBundle]) -> float:
-    """Median seconds per frame of ``loc.localize`` (pipeline included)."""
-    ts = []
+def _time_frames(loc: SparseLocalizer, frames: list[FrameBundle]) -> tuple[float, float]:
+    """Median (wall, CPU) seconds per frame of ``loc.localize`` (pipeline included)."""
+    wall, cpu = [], []
+    loc.localize(frames[0])  # warm-up: compiled kernels loaded, caches filled
     for fb in frames:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         loc.localize(fb)
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def _build(step: float, model: RadioModel, method: str) -> tuple[float, float, SparseLocalizer]:
@@ -86,60 +96,76 @@ def run(args: argparse.Namespace) -> int:
             "peak_mib": build_mb,
         }
         frames = _frames(wd, 12, 0.1, args.frames)
-        per = _time_frames(loc, frames)
+        per, per_cpu = _time_frames(loc, frames)
         out["main"] = {
             "people": 12,
             "step_m": 0.1,
             "ms_per_frame": 1e3 * per,
+            "cpu_ms_per_frame": 1e3 * per_cpu,
             "frames_per_s": 1.0 / per,
+            "cpu_frames_per_s": 1.0 / per_cpu,
         }
         out["people"] = []
         for n in args.people:
             fl = _frames(wd, n, 0.1, args.frames)
             lp = SparseLocalizer(default_site(step=0.1), method, model)
-            out["people"].append({"people": n, "ms_per_frame": 1e3 * _time_frames(lp, fl)})
+            w, c = _time_frames(lp, fl)
+            out["people"].append(
+                {"people": n, "ms_per_frame": 1e3 * w, "cpu_ms_per_frame": 1e3 * c}
+            )
         out["step"] = []
         for st in args.steps:
             fl = _frames(wd, 12, st, args.frames)
             bs, bm, ls = _build(st, model, method)
+            w, c = _time_frames(ls, fl)
             out["step"].append(
                 {
                     "step_m": st,
                     "points": ls.dictionary.n_points,
                     "build_s": bs,
                     "build_peak_mib": bm,
-                    "ms_per_frame": 1e3 * _time_frames(ls, fl),
+                    "ms_per_frame": 1e3 * w,
+                    "cpu_ms_per_frame": 1e3 * c,
                 }
             )
-        # fast against the OSQP reference on identical problems (coarse grid)
-        fl = _frames(wd, 12, args.ref_step, args.ref_frames)
-        lr = SparseLocalizer(default_site(step=args.ref_step), method, model)
-        fast_t, ref_t, gap = [], [], 0.0
+        out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        # fast against the OSQP reference on identical problems (full size by default)
+        ref_step = args.ref_step or (0.4 if rings == "device" else 0.1)
+        fl = _frames(wd, 12, ref_step, args.ref_frames)
+        lr = SparseLocalizer(default_site(step=ref_step), method, model)
+        fast_t, ref_t, gap, atoms = [], [], 0.0, []
+        noise, support = lr.params.noise, lr.params.min_support
         for fb in fl:
             obs = lr.observe(fb)
-            t0 = time.perf_counter()
-            noise = lr.params.noise
-            a = cascade(lr.dictionary, obs, noise=noise, solver="fast", rings=rings)
-            t1 = time.perf_counter()
-            b = cascade(lr.dictionary, obs, noise=noise, solver="reference", rings=rings)
-            t2 = time.perf_counter()
+            kw: dict[str, Any] = {"noise": noise, "min_support": support, "rings": rings}
+            cascade(lr.dictionary, obs, solver="fast", **kw)  # warm-up
+            t0 = time.process_time()
+            a = cascade(lr.dictionary, obs, solver="fast", **kw)
+            t1 = time.process_time()
+            b = cascade(lr.dictionary, obs, solver="reference", **kw)
+            t2 = time.process_time()
             fast_t.append(t1 - t0)
             ref_t.append(t2 - t1)
+            atoms.append(int(lr.dictionary.supported(obs.F.astype(float), support).size))
             gap = max(gap, float(np.abs(a.occupancy - b.occupancy).max(initial=0.0)))
         out["reference"] = {
-            "step_m": args.ref_step,
+            "step_m": ref_step,
             "points": lr.dictionary.n_points,
-            "fast_ms": 1e3 * float(np.median(fast_t)),
-            "osqp_ms": 1e3 * float(np.median(ref_t)),
+            "restricted_points": int(np.median(atoms)),
+            "fast_cpu_ms": 1e3 * float(np.median(fast_t)),
+            "osqp_cpu_ms": 1e3 * float(np.median(ref_t)),
             "ratio": float(np.median(ref_t) / np.median(fast_t)),
             "max_abs_x_diff": gap,
+            "frames": len(fl),
         }
-    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out["load_average"] = list(os.getloadavg())
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
     m = out["machine"]
     print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}; method {out['method']}")
+    la = out["load_average"]
+    print(f"load average {la[0]:.1f} {la[1]:.1f} {la[2]:.1f} (wall clock counts other jobs' time)")
     d = out["dictionary"]
     print(
         f"dictionary: {d['points']} points, build {d['build_s']:.2f} s, "
@@ -147,21 +173,28 @@ def run(args: argparse.Namespace) -> int:
     )
     mm = out["main"]
     print(
-        f"12 people, 0.1 m: {mm['ms_per_frame']:.1f} ms/frame = {mm['frames_per_s']:.1f} frames/s"
+        f"12 people, 0.1 m: CPU {mm['cpu_ms_per_frame']:.1f} ms/frame = "
+        f"{mm['cpu_frames_per_s']:.0f} frames/s on one core; wall {mm['ms_per_frame']:.1f} ms"
     )
     for r in out["people"]:
-        print(f"  people {r['people']:3d}: {r['ms_per_frame']:8.1f} ms/frame")
+        print(
+            f"  people {r['people']:3d}: CPU {r['cpu_ms_per_frame']:7.1f} ms/frame, "
+            f"wall {r['ms_per_frame']:7.1f}"
+        )
     for r in out["step"]:
         print(
-            f"  step {r['step_m']:.2f} m ({r['points']} points): {r['ms_per_frame']:8.1f} "
-            f"ms/frame, build {r['build_s']:.2f} s, {r['build_peak_mib']:.0f} MiB"
+            f"  step {r['step_m']:.2f} m ({r['points']} points): CPU {r['cpu_ms_per_frame']:7.1f} "
+            f"ms/frame, wall {r['ms_per_frame']:7.1f}, build {r['build_s']:.2f} s, "
+            f"{r['build_peak_mib']:.0f} MiB"
         )
+    print(f"peak RSS {out['peak_rss_mib']:.0f} MiB (before the reference)")
     r = out["reference"]
     print(
-        f"reference at {r['step_m']} m ({r['points']} points): OSQP {r['osqp_ms']:.0f} ms, "
-        f"fast {r['fast_ms']:.1f} ms, ratio {r['ratio']:.0f}×, max |Δx| {r['max_abs_x_diff']:.1e}"
+        f"reference at {r['step_m']} m ({r['points']} points, {r['restricted_points']} after "
+        f"min_support; cascade only, {r['frames']} frame(s), CPU): OSQP {r['osqp_cpu_ms']:.0f} ms, "
+        f"fast {r['fast_cpu_ms']:.2f} ms, ratio {r['ratio']:.0f}×, "
+        f"max |Δx| {r['max_abs_x_diff']:.1e}"
     )
-    print(f"peak RSS {out['peak_rss_mib']:.0f} MiB")
     return 0
 
 
@@ -175,8 +208,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=10, help="frames timed per configuration")
     p.add_argument("--people", type=int, nargs="+", default=[2, 6, 12, 20, 30])
     p.add_argument("--steps", type=float, nargs="+", default=[0.2, 0.1, 0.05])
-    p.add_argument("--ref-step", type=float, default=0.4, help="grid step of the OSQP ratio")
-    p.add_argument("--ref-frames", type=int, default=3)
+    p.add_argument(
+        "--ref-step",
+        type=float,
+        default=None,
+        help="grid step of the OSQP ratio (default 0.1 m, full size; 0.4 m for cascade-device, "
+        "whose 12 × 3 300 atoms have no dense Gram matrix in memory)",
+    )
+    p.add_argument("--ref-frames", type=int, default=1, help="frames of the OSQP ratio")
     p.add_argument("--calibration-seconds", type=float, default=120.0)
     p.add_argument("--json", action="store_true")
 

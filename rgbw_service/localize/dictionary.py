@@ -48,6 +48,7 @@ import numpy as np
 from rgbw_service.errors import InputError
 from rgbw_service.localize.foreground import ForegroundAtoms
 from rgbw_service.localize.rings import RingTables
+from rgbw_service.localize.solvers import kernels
 
 FOREGROUND_ONLY = 0
 """The kind of the foreground-only atoms (no antenna)."""
@@ -150,12 +151,11 @@ class Dictionary:
     def membership(self, kinds: Sequence[int]) -> np.ndarray:
         """Antenna membership of kinds: ndarray of shape (len(kinds), n_antennas), float."""
         n_a = self.n_antennas
-        M = np.zeros((len(kinds), n_a))
-        for i, k in enumerate(kinds):
-            if k < 0 or k >= (1 << max(n_a, 0)) or (k and self.rings is None):
-                raise InputError(f"kind {k}: not an antenna subset of this dictionary")
-            M[i] = [(k >> j) & 1 for j in range(n_a)]
-        return M
+        ks = np.asarray(kinds, dtype=np.int64).reshape(-1)
+        bad = (ks < 0) | (ks >= (1 << n_a)) | ((ks != 0) & (self.rings is None))
+        if bad.any():
+            raise InputError(f"kind {int(ks[bad][0])}: not an antenna subset of this dictionary")
+        return np.asarray((ks[:, None] >> np.arange(n_a)) & 1, dtype=np.float64)
 
     def problem(
         self,
@@ -277,7 +277,7 @@ class DictionaryProblem:
             bb += g2 * float(np.sum(Wf * Wf))
         self._c0 = c
         self._bb = bb
-        self._rows_key: tuple[object, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+        self._kt: kernels.GramTables | None = None
 
     @property
     def n_atoms(self) -> int:
@@ -300,99 +300,60 @@ class DictionaryProblem:
         a = np.asarray(atoms, dtype=np.int64)
         return a // self._m, a % self._m
 
-    def _rows(self, rows: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(kind position, unique points, inverse) of a row set, cached for the last one."""
-        # the cache holds the row array itself, so identity is a safe key
-        if self._rows_key is not None and self._rows_key[0] is rows:
-            return self._rows_key[1]
-        rows_ = np.arange(self.n_atoms) if rows is None else np.asarray(rows, dtype=np.int64)
-        kr, qr = self.split(rows_)
-        uq, inv = np.unique(qr, return_inverse=True)
-        val = (kr, uq, inv)
-        self._rows_key = (rows, val)
-        return val
+    def kernel_tables(self) -> kernels.GramTables:
+        """The arrays of the compiled kernels (:mod:`..solvers.kernels`), built once."""
+        if self._kt is None:
+            d = self.dictionary
+            rings = d.rings
+            i64 = np.int64
+            if rings is None:
+                zb = np.zeros((0, 1), dtype=i64)
+                tabs = (np.zeros((0, self._m), i64), np.zeros((0, 0, 1, 1)), zb, zb, zb)
+            else:
+                tabs = (rings.point_bin, rings.cross, rings.cell_bin, rings.lo_bin, rings.hi_bin)
+            pb, cross, cb, lo, hi = tabs
+            H, W = d.foreground.shape
+            self._kt = kernels.GramTables(
+                m=self._m,
+                n_kinds=len(self.kinds),
+                per_device=self.per_device,
+                rects=np.ascontiguousarray(d.foreground.rects, dtype=i64),
+                height=int(H),
+                width=int(W),
+                k2=self._k2,
+                point_bin=np.ascontiguousarray(pb, dtype=i64),
+                cross=np.ascontiguousarray(cross, dtype=np.float64),
+                cell_bin=np.ascontiguousarray(cb, dtype=i64),
+                lo_bin=np.ascontiguousarray(lo, dtype=i64),
+                hi_bin=np.ascontiguousarray(hi, dtype=i64),
+                memb=np.ascontiguousarray(self.M, dtype=np.float64),
+                g2=float(d.w_scale) if rings is not None and self.M.any() else 0.0,
+            )
+        return self._kt
 
     def columns(self, atoms: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
-        d = self.dictionary
-        kr, uq, inv = self._rows(rows)
-        ka, pa = self.split(atoms)
-        rects = d.foreground.rects
-        r, q = rects[uq], rects[pa]  # (n_uq, 4), (n_atoms, 4)
-        du = np.minimum(r[:, None, 2], q[None, :, 2]) - np.maximum(r[:, None, 0], q[None, :, 0])
-        dv = np.minimum(r[:, None, 3], q[None, :, 3]) - np.maximum(r[:, None, 1], q[None, :, 1])
-        # (A_FᵀA_F)_qp = κ² · area(rect q ∩ rect p)
-        fgo = (self._k2 * (np.maximum(du, 0) * np.maximum(dv, 0))).astype(np.float64)
-        out = fgo[inv]
-        rings = d.rings
-        g2 = d.w_scale
-        Ma, Mr = self.M[ka], self.M[kr]  # antenna membership of columns / rows
-        if rings is None or g2 <= 0 or not Ma.any() or not Mr.any():
-            return np.asarray(out)
-        pb = rings.point_bin
-        n_a = rings.n_antennas
-        if self.per_device:
-            qr = uq[inv]
-            for b in np.unique(ka):
-                ri = np.flatnonzero(kr == b)
-                ai = np.flatnonzero(ka == b)
-                if ri.size == 0 or not self.M[b].any():
-                    continue
-                ants = [int(a) for a in np.flatnonzero(self.M[b])]
-                blk = np.zeros((ri.size, ai.size))
-                for ja in ants:
-                    bja = pb[ja, pa[ai]]
-                    for kb in ants:
-                        # ⟨ring_j(p), ring_k(q)⟩ = T_jk[bin_j(p), bin_k(q)]
-                        blk += rings.cross[ja, kb][bja[None, :], pb[kb, qr[ri]][:, None]]
-                out[np.ix_(ri, ai)] += g2 * blk
-            return np.asarray(out)
-        ring = np.zeros_like(out)
-        for j in range(n_a):
-            cj = Ma[:, j]
-            if not cj.any():
-                continue
-            bj = pb[j, pa]
-            for k in range(n_a):
-                rk = Mr[:, k]
-                if not rk.any():
-                    continue
-                # ⟨ring_j(p), ring_k(q)⟩ = T_jk[bin_j(p), bin_k(q)]
-                T = rings.cross[j, k][bj[None, :], pb[k, uq][:, None]]  # (n_uq, n_atoms)
-                ring += (rk[:, None] * T[inv]) * cj[None, :]
-        out += g2 * ring
-        return np.asarray(out)
+        t = self.kernel_tables()
+        rows_ = np.arange(self.n_atoms) if rows is None else rows
+        return np.asarray(
+            kernels.gram_block(
+                np.ascontiguousarray(rows_, dtype=np.int64),
+                np.ascontiguousarray(atoms, dtype=np.int64),
+                t,
+            )
+        )
 
     def gram_dot(self, atoms: np.ndarray, x: np.ndarray) -> np.ndarray:
         """``(AᵀA)[:, atoms] @ x`` for every atom, matrix-free: ndarray of shape (n_atoms,).
 
         ``Aᵀ(A x)``: the foreground part paints x into the mask and box-sums it back, the ring
-        part rasterises each block's expected rings and correlates them (cost O(n_pix + m)
-        plus O(n_cells) per active atom, independent of the number of atoms).
+        part builds each block's expected ring image from radial difference arrays and
+        correlates it (:func:`..solvers.kernels.gram_dot`; O(n_pix + n_cells + n_atoms),
+        independent of the number of non-zeros of x).
         """
-        d = self.dictionary
-        m = self._m
-        ka, pa = self.split(atoms)
-        xv = np.asarray(x, dtype=np.float64)
-        per_point = np.bincount(pa, xv, minlength=m)
-        on = np.flatnonzero(per_point)
-        img = d.foreground.paint(per_point[on], on) if on.size else np.zeros(d.foreground.shape)
-        out = np.tile(self._k2 * d.foreground.correlate(img), len(self.kinds))
-        rings = d.rings
-        g2 = d.w_scale
-        if rings is None or g2 <= 0 or not self.M.any():
-            return np.asarray(out)
-        blocks = range(len(self.kinds)) if self.per_device else range(1)
-        for b in blocks:
-            sel = (ka == b) if self.per_device else np.ones(ka.size, dtype=bool)
-            if not sel.any():
-                continue
-            R = np.zeros(rings.cell_bin.shape[1])
-            for kk, p, w in zip(ka[sel], pa[sel], xv[sel], strict=True):
-                if w != 0 and self.M[kk].any():
-                    R += w * (self.M[kk] @ rings.images(int(p)))
-            U = rings.correlate(R.reshape(rings.grid.shape))  # (n_antennas, m)
-            if self.per_device:
-                out[b * m : (b + 1) * m] += g2 * (self.M[b] @ U)
-            else:
-                out += g2 * (self.M @ U).ravel()
-        return np.asarray(out)
+        return np.asarray(
+            kernels.gram_dot(
+                np.ascontiguousarray(atoms, dtype=np.int64),
+                np.ascontiguousarray(x, dtype=np.float64),
+                self.kernel_tables(),
+            )
+        )

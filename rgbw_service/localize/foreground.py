@@ -87,14 +87,19 @@ class ForegroundAtoms:
         ``positions`` (k,) are candidate positions and ``weights`` (k,) their coefficients.
         """
         H, W = self.shape
-        D = np.zeros((H + 1, W + 1))
-        for w, p in zip(np.asarray(weights, float), np.asarray(positions, int), strict=True):
-            u0, v0, u1, v1 = (int(t) for t in self.rects[p])
-            D[v0, u0] += w
-            D[v0, u1] -= w
-            D[v1, u0] -= w
-            D[v1, u1] += w
-        return np.asarray(np.cumsum(np.cumsum(D, axis=0), axis=1)[:H, :W])
+        w = np.asarray(weights, dtype=np.float64).ravel()
+        pos = np.asarray(positions, dtype=np.int64).ravel()
+        if w.shape != pos.shape:
+            raise InputError(f"weights, positions: lengths {w.size} and {pos.size} differ")
+        u0, v0, u1, v1 = self.rects[pos].T
+        # 2-D difference array of the rectangles, integrated twice
+        D = np.zeros((H + 1) * (W + 1))
+        np.add.at(D, v0 * (W + 1) + u0, w)
+        np.add.at(D, v0 * (W + 1) + u1, -w)
+        np.add.at(D, v1 * (W + 1) + u0, -w)
+        np.add.at(D, v1 * (W + 1) + u1, w)
+        D2 = D.reshape(H + 1, W + 1)
+        return np.asarray(np.cumsum(np.cumsum(D2, axis=0), axis=1)[:H, :W])
 
     def matrix(self) -> sp.csc_matrix:
         """The explicit dictionary block, sparse CSC of shape (H·W, m), for references/tests."""

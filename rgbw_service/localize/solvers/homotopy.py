@@ -14,7 +14,12 @@ or a stopping rule fires inside the segment. Both rules of the cascade are exact
 - ``target_residual`` ε (BPDN, step 3): ``‖b − Ax(t)‖²`` is a quadratic in t, decreasing; we stop
   at its root ε², or at λ = 0 (the nonnegative least-squares end) if ε is out of reach.
 
-Only Gram columns of atoms that become active are computed.
+Only Gram columns of atoms that become active are computed. The segment loop runs as one
+compiled call (:mod:`.path_kernel`, tested equal to the numpy loop ``_run_numpy`` kept here).
+With ``target_sum`` the path itself is not needed, only its end point, the unique solution of a
+strictly convex QP: :func:`positive_homotopy` computes it with the active-set method of
+:mod:`.active_set` (~250 joins and leaves instead of ~500 segments on ~3 300 atoms at 12 people,
+and no full Gram column over all atoms per segment).
 
 Screening. With A ≥ 0 and x ≥ 0 every correlation obeys ``c_j ≤ (Aᵀb)_j``, so an atom whose
 ``(Aᵀb)_j`` is at most the final λ is zero at the optimum. We therefore run the homotopy on the
@@ -26,9 +31,13 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
+from rgbw_service.localize.solvers.active_set import sum_constrained
+from rgbw_service.localize.solvers.kernels import kernel_data
+from rgbw_service.localize.solvers.path_kernel import run_path
 from rgbw_service.localize.solvers.problem import QuadProblem
 
 _TINY = 1e-12
@@ -81,7 +90,7 @@ def _inverse(G: np.ndarray) -> np.ndarray:
         return np.asarray(np.linalg.pinv(G))
 
 
-def _run(
+def _run_numpy(
     problem: QuadProblem,
     rows: np.ndarray,
     *,
@@ -207,6 +216,56 @@ def _run(
     return rows[A], x, lam, R, reached, it
 
 
+def _run(
+    problem: QuadProblem,
+    rows: np.ndarray,
+    *,
+    target_sum: float | None,
+    eps_sq: float | None,
+    lam_min: float,
+    max_iter: int,
+) -> tuple[np.ndarray, np.ndarray, float, float, bool, int]:
+    """:func:`_run_numpy` as one compiled call (:mod:`.path_kernel`) when the problem has
+    closed-form tables or is small enough for a dense Gram matrix; same results."""
+    data = kernel_data(problem, dense_limit=2000)
+    if data is None:
+        return _run_numpy(
+            problem, rows, target_sum=target_sum, eps_sq=eps_sq, lam_min=lam_min, max_iter=max_iter
+        )
+    c0 = problem.c0[rows]
+    bb = problem.bb
+    empty = np.zeros(0, dtype=np.int64)
+    if eps_sq is not None and bb <= eps_sq:
+        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
+    if target_sum is not None and target_sum <= 0:
+        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
+    if rows.size == 0:
+        return empty, np.zeros(0), 0.0, bb, False, 0
+    if float(c0.max()) <= lam_min:
+        return empty, np.zeros(0), float(c0.max()), bb, False, 0
+    G, tables, sub = data
+    act, x, lam, R, reached, it = run_path(
+        np.ascontiguousarray(c0, dtype=np.float64),
+        np.ascontiguousarray(rows, dtype=np.int64),
+        float(bb),
+        float(problem.ridge),
+        np.nan if target_sum is None else float(target_sum),
+        -1.0 if eps_sq is None else float(eps_sq),
+        float(lam_min),
+        int(max_iter),
+        G,
+        tables,
+        sub,
+    )
+    if it >= max_iter and not reached:
+        warnings.warn(
+            f"positive_homotopy: stopped after max_iter={max_iter} segments before its target",
+            ToleranceWarning,
+            stacklevel=3,
+        )
+    return rows[act], x, float(lam), float(R), bool(reached), int(it)
+
+
 def positive_homotopy(
     problem: QuadProblem,
     *,
@@ -216,6 +275,7 @@ def positive_homotopy(
     screen: float = 0.3,
     max_iter: int = 1000,
     working: np.ndarray | None = None,
+    algorithm: Literal["auto", "path"] = "auto",
 ) -> HomotopyResult:
     """Follow the nonnegative Lasso path of ``problem`` to a stopping rule.
 
@@ -231,6 +291,10 @@ def positive_homotopy(
         the homotopy runs on it, the exact correlations of all other atoms are checked at the
         end (``problem.gram_dot`` when the problem has it), and every violator joins the set
         for another round, so the result is the same as without it
+    algorithm : ``"auto"``: with ``target_sum`` (and no ``lam_min``) the path's end point is
+        computed directly by the active-set method of :mod:`.active_set` (the unique solution
+        of the same strictly convex QP; ``screen`` and ``working`` are not needed there,
+        ``n_iter`` counts its joins and leaves); ``"path"``: always follow the path
 
     Returns
     -------
@@ -244,6 +308,15 @@ def positive_homotopy(
     n = problem.n_atoms
     if n == 0:
         return HomotopyResult(np.zeros(0), 0.0, problem.bb, False, 0, 0)
+    if algorithm not in ("auto", "path"):
+        raise ValueError(
+            f"positive_homotopy: algorithm must be 'auto' or 'path', not {algorithm!r}"
+        )
+    if algorithm == "auto" and target_sum is not None and lam_min is None and target_sum > 0:
+        act, xa, lam, R, events = sum_constrained(problem, float(target_sum))
+        x = np.zeros(n)
+        x[act] = xa
+        return HomotopyResult(x, lam, R, True, events, n)
     theta = screen * float(c0.max()) if screen > 0 else -np.inf
     total = 0
     gram_dot = getattr(problem, "gram_dot", None)
