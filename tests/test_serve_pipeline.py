@@ -56,6 +56,9 @@ def test_every_frame_published_with_truth(tmp_path: Path) -> None:
     assert snap["counters"]["frames_published"] == 30
     assert snap["counters"]["rss_received"] == 8
     assert snap["health"] == "ok" and "p99" in snap["latency_ms"]
+    eng = snap["engine_ms"]
+    assert 0 <= eng["p50"] <= eng["p99"] <= eng["max"] and eng["cpu_mean"] >= 0
+    assert snap["cpu_s"] > 0
     # State for late joiners: the last occupancy and the device's last identity.
     assert svc.state_occupancy() == [p for k, p in pub.sent if k == keys.occupancy("lab")][-1]
     [(skey, sdata)] = svc.state_identity("*")

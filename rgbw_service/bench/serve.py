@@ -44,6 +44,16 @@ class Prepared:
     recording: Path
 
 
+def cpu_seconds(pid: int) -> float:
+    """CPU time (user + system) a process has used so far, seconds, from /proc (NaN if gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return float("nan")
+    fields = stat.rsplit(")", 1)[1].split()  # after "pid (comm)": state is fields[0]
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _rgbw(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "rgbw_service.cli.main", *args], check=True)
 
@@ -251,6 +261,7 @@ def run_latency(
     cam = rec.site.cameras[0].id
     statuses: list[dict[str, Any]] = []
     n_rss = n_frames = 0
+    load_start = os.getloadavg()
     try:
         with (
             zenoh.open(build_config(_settings(p_src, []))) as src,
@@ -291,11 +302,29 @@ def run_latency(
                     and time.monotonic() < deadline
                 ):
                     time.sleep(0.01)
+            # the load generator stays cheap: one list of publishers per input key (one per
+            # site), the payloads encoded before the clock starts (re-encoded per loop only)
+            fanout: dict[str, list[zenoh.Publisher]] = {}
+
+            def targets(key0: str) -> list[zenoh.Publisher]:
+                out = fanout.get(key0)
+                if out is None:
+                    out = fanout[key0] = []
+                    for _, name, _m in sites:
+                        key = key0.replace(old, f"rgbw/{name}/", 1)
+                        pub = pubs.get(key)
+                        if pub is None:
+                            pub = pubs[key] = src.declare_publisher(key)
+                        out.append(pub)
+                return out
+
             mem_start = [rss_mb(d.pid) for d in daemons]
+            cpu_start = [cpu_seconds(d.pid) for d in daemons]
             base = _retimed(base, time.time_ns() // 1_000_000 + 100)
             start = time.monotonic() + 0.1
+            own_cpu0, wall0 = time.process_time(), time.monotonic()
             t0 = base[0][0]
-            fg0 = keys.fg(site0, cam)
+            fg0 = keys.fg(rec.site.site, cam)  # site 0's frames (published first) are timed
             mem_trace: list[tuple[float, float]] = []  # (s since start, MiB) of the first daemon
             next_mem = 0.0
             for t, key0, data in _looped(base, minutes):
@@ -306,19 +335,18 @@ def run_latency(
                 wait = due - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
-                for _, name, _m in sites:
-                    key = key0.replace(old, f"rgbw/{name}/", 1)
-                    pub = pubs.get(key)
-                    if pub is None:
-                        pub = pubs[key] = src.declare_publisher(key)
-                    if key == fg0:
-                        with lock:
-                            sent[t] = time.time_ns()
+                if key0 == fg0:
+                    with lock:
+                        sent[t] = time.time_ns()
+                for pub in targets(key0):
                     pub.put(data)
                 if "/rss/" in key0:
                     n_rss += 1
                 else:
                     n_frames += 1
+            wall = time.monotonic() - wall0
+            own_cpu = time.process_time() - own_cpu0
+            cpu_end = [cpu_seconds(d.pid) for d in daemons]
             time.sleep(1.0)
             mem_end = [rss_mb(d.pid) for d in daemons]
             for k, (_, name, _m) in enumerate(sites):
@@ -335,6 +363,7 @@ def run_latency(
         for d in daemons:
             d.wait(timeout=20)
     first = statuses[0] if statuses else {}
+    used = [c1 - c0 for c0, c1 in zip(cpu_start, cpu_end, strict=True)]
     return {
         "cameras": cameras,
         "frames_sent": n_frames,
@@ -348,9 +377,22 @@ def run_latency(
                 "published": st.get("counters", {}).get("frames_published", 0),
                 "skipped": st.get("counters", {}).get("frames_skipped", 0),
                 "rss_received": st.get("counters", {}).get("rss_received", 0),
+                "messages_per_s": (
+                    st.get("counters", {}).get("rss_received", 0)
+                    + st.get("counters", {}).get("frames_received", 0)
+                )
+                / wall,
+                "engine_ms": st.get("engine_ms", {}),
             }
             for st in statuses
         ],
+        "seconds": wall,
+        "cpu_cores": {
+            "daemons": [u / wall for u in used],
+            "daemons_total": sum(used) / wall,
+            "bench": own_cpu / wall,
+        },
+        "load_average": {"start": load_start[0], "end": os.getloadavg()[0]},
         "serve_mem_mb": {"start": mem_start[0], "end": mem_end[0]},
         "mem_mb_per_camera": list(zip(mem_start, mem_end, strict=True)),
         "mem_trace_mb": mem_trace,
@@ -419,12 +461,24 @@ def run(args: argparse.Namespace) -> int:
         f"target p99 ≤ 1.5 × bare p99 + wait = {res['target_p99_ms']:.1f} ms: "
         f"{'met' if ok else 'NOT met'}"
     )
+    cpu = res["cpu_cores"]
     for k, pc in enumerate(res["per_camera"]):
         m0, m1 = res["mem_mb_per_camera"][k]
+        e = pc["engine_ms"]
         print(
-            f"camera {k}: published {pc['published']}, skipped {pc['skipped']}, "
-            f"rss received {pc['rss_received']}, memory {m0:.0f} → {m1:.0f} MiB"
+            f"camera {k}: published {pc['published']}, skipped {pc['skipped']} "
+            f"({100 * pc['skipped'] / max(res['frames_sent'], 1):.1f} %), "
+            f"rss received {pc['rss_received']}, {pc['messages_per_s']:.0f} msg/s, "
+            f"engine {e.get('mean', float('nan')):.1f} ms/frame (CPU "
+            f"{e.get('cpu_mean', float('nan')):.1f}, p99 {e.get('p99', float('nan')):.1f}), "
+            f"daemon CPU {cpu['daemons'][k]:.2f} cores, memory {m0:.0f} → {m1:.0f} MiB"
         )
+    load = res["load_average"]
+    print(
+        f"CPU over {res['seconds']:.0f} s: daemons {cpu['daemons_total']:.2f} cores, this bench "
+        f"(source + consumer) {cpu['bench']:.2f} cores; load average {load['start']:.1f} → "
+        f"{load['end']:.1f} on {res['machine']['cores']} cores (other jobs included)"
+    )
     if len(res["mem_trace_mb"]) > 2:
         trace = ", ".join(f"{t:.0f}s {m:.0f}" for t, m in res["mem_trace_mb"])
         print(f"memory of camera 0's daemon, MiB: {trace}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import os
 import signal
@@ -119,6 +120,10 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         publisher = ZenohPublisher(session)
         service = build_service(args, publisher)
         with ServeNode(session, service, ident=ident):
+            # what start-up built (modules, model, site) lives as long as the daemon: kept out
+            # of the garbage collector's full passes, which then only walk per-frame objects
+            gc.collect()
+            gc.freeze()
             service.start()
             log.warning(
                 "rgbw-serve %s: site %s, camera %s, method %s, identity %s, self-calibration %s",

@@ -14,10 +14,12 @@ is the sum of its rings, the frame's W image the sum over devices (Eq. 7), and t
 position the weighted centre of mass of its ring intersection (footnote 1) when at least two
 rings are left.
 
-Cost (docs/radio.md, "Performance"): the work of a frame is batched over devices. The new
-readings of all devices are scored in one call per antenna, the medians of all changed devices
-come from one sort, the bounds of all their rings from one call per antenna, and their rings
-are drawn together. A device whose window holds the same readings as at the previous frame
+Cost (docs/radio.md, "Performance"; docs/serve.md, "Cost per frame"): the work of a frame is
+batched over devices. The new readings of all devices are scored in one call per antenna, the
+medians of all changed devices come from one sort, the bounds of all their rings from one call
+per antenna (only for the r̂ not met before: they are cached per antenna, as RSS comes in whole
+dBm and r̂ repeats), their rings are drawn together and their centres of mass found in one pass
+over their images. A device whose window holds the same readings as at the previous frame
 keeps its previous :class:`DeviceW` (same rings, image and position). The SVM/SVR functions
 give a reading the same value alone or in a batch (:meth:`RbfMachine.decision_rows`), so the
 output is the one of scoring device by device (``tests/test_radio_equivalence.py``).
@@ -37,7 +39,7 @@ import numpy as np
 from rgbw_service.errors import InputError
 from rgbw_service.radio.model import NoiseMode, RadioModel
 from rgbw_service.radio.pathloss import closed_form_radius
-from rgbw_service.radio.rings import Ring, RingRasterizer, center_of_mass_spread
+from rgbw_service.radio.rings import Ring, RingRasterizer
 from rgbw_service.radio.samples import clean_sample, rss_matrix
 from rgbw_service.site.grid import GroundGrid
 from rgbw_service.site.model import Site
@@ -55,6 +57,8 @@ crowd session (seed 11) that is not among the sessions reported in the README; a
 own boundary) the classifier drops about 40 % of readings and localization gets worse."""
 FIXED_HALF_WIDTH_M = 0.5
 """Half-width of uncorrected rings (no model: no fitted bounds)."""
+BOUNDS_CACHE = 4096
+"""Distinct r̂ per antenna whose bounds are kept (the cache starts again beyond this)."""
 
 
 @dataclass(frozen=True)
@@ -131,6 +135,10 @@ class _DeviceState:
         return bisect_right(self.t, t)
 
 
+def _sample_time(s: RssSample) -> int:
+    return s.t
+
+
 class WPipeline:
     """Stateful W pipeline of one site.
 
@@ -196,6 +204,15 @@ class WPipeline:
         self._counters: Counter[str] = Counter()
         self._total = np.zeros(self.grid.shape, dtype=np.int32)  # Σ of ``_summed`` images
         self._summed: dict[str, np.ndarray] = {}
+        # antenna index → r̂ → (B_l, B_h); (antenna index, B_l, B_h) → Ring (both bounded)
+        self._bounds_cache: list[dict[float, tuple[float, float]]] = [{} for _ in self.antennas]
+        self._rings: dict[tuple[int, float, float], Ring] = {}
+
+    def _device_state(self, dev: str) -> _DeviceState:
+        st = self._state.get(dev)
+        if st is None:
+            st = self._state[dev] = _DeviceState(len(self.antennas))
+        return st
 
     @property
     def counters(self) -> Mapping[str, int]:
@@ -243,8 +260,8 @@ class WPipeline:
                 st.hist_t = (st.hist_t + tk.tolist())[-keep:]
                 st.hist_r = (st.hist_r + list(rk))[-keep:]
             st.t = st.t + tk.tolist()
-            st.r = np.vstack([st.r, rk])
-            st.score = np.vstack([st.score, score[at : at + k]])
+            st.r = np.concatenate((st.r, rk))
+            st.score = np.concatenate((st.score, score[at : at + k]))
             at += k
 
     # -- per frame ----------------------------------------------------------------------------
@@ -296,7 +313,22 @@ class WPipeline:
                 continue
             r = radii[ok, j]
             if self.model is not None and self.correction:
-                lo[ok, j], hi[ok, j] = self.model.bounds(a, r, self.mode)  # Eq. 5
+                # r̂ repeats (RSS comes in whole dBm): each distinct r̂ is scored once, and a
+                # radius scores the same alone or in a batch, so the cache changes no bit
+                cache = self._bounds_cache[j]
+                keys = r.tolist()
+                miss = [v for v in dict.fromkeys(keys) if v not in cache]
+                if miss:
+                    if len(cache) + len(miss) > BOUNDS_CACHE:  # full: start again
+                        cache.clear()
+                        miss = list(dict.fromkeys(keys))
+                    mlo, mhi = self.model.bounds(a, np.array(miss), self.mode)  # Eq. 5
+                    cache.update(
+                        zip(miss, zip(mlo.tolist(), mhi.tolist(), strict=True), strict=True)
+                    )
+                got = [cache[v] for v in keys]
+                lo[ok, j] = [g[0] for g in got]
+                hi[ok, j] = [g[1] for g in got]
             else:
                 lo[ok, j] = np.maximum(r - FIXED_HALF_WIDTH_M, 0.0)
                 hi[ok, j] = r + FIXED_HALF_WIDTH_M
@@ -326,23 +358,38 @@ class WPipeline:
         out.setflags(write=False)
         return out
 
+    def _ring(self, j: int, lo: float, hi: float) -> Ring:
+        """Antenna ``j``'s ring [lo, hi] (one shared immutable object per distinct ring)."""
+        key = (j, lo, hi)
+        ring = self._rings.get(key)
+        if ring is None:
+            if len(self._rings) >= BOUNDS_CACHE * len(self.antennas):
+                self._rings.clear()
+            ring = self._rings[key] = Ring(
+                self.antennas[j], float(self._axy[j, 0]), float(self._axy[j, 1]), lo, hi
+            )
+        return ring
+
     def _devices(self, todo: list[tuple[str, _DeviceState, int]]) -> list[DeviceW]:
         """The W data of devices whose windows are the first ``n`` rows of their states."""
         radii = self._radii([(st, n) for _, st, n in todo])
         lo, hi = self._bounds(radii)
         images = self._images(lo, hi)
+        ring_ok = np.isfinite(lo)
+        lo_l, hi_l, ok_l = lo.tolist(), hi.tolist(), ring_ok.tolist()
+        located = np.flatnonzero(np.count_nonzero(ring_ok, axis=1) >= MIN_RINGS)
+        centres = dict(
+            zip(
+                located.tolist(),
+                _centers(self.grid, images[located], self.levels),
+                strict=True,
+            )
+        )
+        radius_ok = np.isfinite(radii)
         out = []
         for i, (dev, st, _) in enumerate(todo):
             rings = tuple(
-                Ring(
-                    a,
-                    float(self._axy[j, 0]),
-                    float(self._axy[j, 1]),
-                    float(lo[i, j]),
-                    float(hi[i, j]),
-                )
-                for j, a in enumerate(self.antennas)
-                if np.isfinite(lo[i, j])
+                self._ring(j, lo_l[i][j], hi_l[i][j]) for j, ok in enumerate(ok_l[i]) if ok
             )
             pos: tuple[float, float] | None = None
             err: float | None = None
@@ -350,16 +397,12 @@ class WPipeline:
             if len(rings) < MIN_RINGS:
                 note = f"device-frame: fewer than {MIN_RINGS} clean rings"
             else:
-                found = center_of_mass_spread(self.grid, images[i], levels=self.levels)
+                found = centres[i]
                 if found is None:
                     note = "device-frame: rings do not intersect"
                 else:
                     pos, err = found
-            named = {
-                a: float(radii[i, j])
-                for j, a in enumerate(self.antennas)
-                if np.isfinite(radii[i, j])
-            }
+            named = {a: float(radii[i, j]) for j, a in enumerate(self.antennas) if radius_ok[i, j]}
             st.cached, st.note = DeviceW(dev, rings, images[i], pos, err, named), note
             out.append(st.cached)
         return out
@@ -369,7 +412,7 @@ class WPipeline:
         window holds the same readings."""
         todo: list[tuple[str, _DeviceState, int]] = []
         for dev in devices:
-            st = self._state.setdefault(dev, _DeviceState(len(self.antennas)))
+            st = self._device_state(dev)
             n = st.window(t, self.window_ms)
             key = (st.base, st.base + n)
             if st.key != key or st.cached is None:
@@ -397,8 +440,9 @@ class WPipeline:
             by_dev.setdefault(s.device, []).append(s)
         batch: list[tuple[_DeviceState, list[RssSample]]] = []
         for dev, samples in by_dev.items():
-            st = self._state.setdefault(dev, _DeviceState(len(self.antennas)))
-            new = [s for s in sorted(samples, key=lambda s: s.t) if s.t > st.last_t]
+            st = self._device_state(dev)
+            last = st.last_t
+            new = sorted([s for s in samples if s.t > last], key=_sample_time)
             if not new:
                 continue
             st.last_t = new[-1].t
@@ -421,3 +465,53 @@ class WPipeline:
         for dev in stale:
             del self._state[dev]
         return FrameW(frame.t, devices, self._total.astype(np.float32))
+
+
+def _centers(
+    grid: GroundGrid, images: np.ndarray, levels: int
+) -> list[tuple[tuple[float, float], float] | None]:
+    """:func:`~rgbw_service.radio.rings.center_of_mass_spread` of every image of ``images``
+    (uint8 ndarray of shape (n, ny, nx)), with the same bits.
+
+    The intersection cells of all images are found in one pass, in each image's row-major
+    order (the order of ``np.nonzero``). The weights are whole numbers, so their sums are exact
+    in any order (one ``bincount``); the three dot products of an image are the same ``np.dot``
+    calls on the same values as image by image, and the rest is elementwise."""
+    n = images.shape[0]
+    if n == 0:
+        return []
+    if levels < 1:
+        raise InputError(f"levels: expected ≥ 1, got {levels}")
+    ny, nx = grid.shape
+    cells = ny * nx
+    k = images.reshape(n, cells).max(axis=1)
+    # cells covered by at least max(2, k − levels + 1) rings: none when k < 2
+    floor = np.maximum(k.astype(np.int64) - levels + 1, 2).astype(images.dtype)
+    idx = np.flatnonzero(images >= floor[:, None, None])
+    ends = np.searchsorted(idx, cells * np.arange(1, n + 1)).tolist()
+    cell = idx % cells
+    # footnote 1: weights = number of overlapping rings at each cell
+    w = images.reshape(-1)[idx].astype(float)
+    px, py = np.tile(grid.xs, ny)[cell], np.repeat(grid.ys, nx)[cell]
+    sw = np.bincount(idx // cells, weights=w, minlength=n).tolist()
+    spans: list[tuple[int, int, int]] = []  # image, first cell, end
+    xy: list[tuple[float, float]] = []
+    start = 0
+    for i, end in enumerate(ends):
+        if end > start:
+            wi = w[start:end]
+            x = float(np.dot(px[start:end], wi) / sw[i])
+            y = float(np.dot(py[start:end], wi) / sw[i])
+            spans.append((i, start, end))
+            xy.append((x, y))
+        start = end
+    out: list[tuple[tuple[float, float], float] | None] = [None] * n
+    if not spans:
+        return out
+    counts = [e - b for _, b, e in spans]
+    cx = np.repeat([p[0] for p in xy], counts)
+    cy = np.repeat([p[1] for p in xy], counts)
+    d2 = (px - cx) ** 2 + (py - cy) ** 2
+    for (i, b, e), p in zip(spans, xy, strict=True):
+        out[i] = (p, float(np.sqrt(np.dot(d2[b:e], w[b:e]) / sw[i])))
+    return out

@@ -95,6 +95,8 @@ class Service:
         self._antennas = frozenset(site.antenna_ids)
         self._lock = threading.Lock()
         self._latency_ms: deque[int] = deque(maxlen=2000)
+        self._engine_ms: deque[float] = deque(maxlen=2000)  # wall time per frame
+        self._engine_cpu_ms: deque[float] = deque(maxlen=2000)  # the compute thread's CPU
         self._state_occupancy: bytes | None = None
         self._state_identity: dict[str, bytes] = {}
         self._threads: list[threading.Thread] = []
@@ -187,12 +189,18 @@ class Service:
         frame = self.slot.get(timeout)
         if frame is None:
             return False
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             people = self.engine.process(frame)
         except Exception as exc:  # one bad frame must not stop the service
             self._inc("engine_errors", 1)
             log.exception("engine failed on frame t=%d: %s", frame.t, exc)
             return True
+        spent = 1e3 * (time.perf_counter() - t0)
+        cpu = 1e3 * (time.thread_time() - c0)
+        with self._lock:
+            self._engine_ms.append(spent)
+            self._engine_cpu_ms.append(cpu)
         self.publish(frame, people)
         if self.selfcal is not None:
             self.selfcal.observe(frame, people)
@@ -236,6 +244,8 @@ class Service:
         """Counters and health for the status queryable (cheap; no waiting)."""
         with self._lock:
             lat = np.array(self._latency_ms, dtype=float)
+            eng = np.array(self._engine_ms, dtype=float)
+            eng_cpu = np.array(self._engine_cpu_ms, dtype=float)
             counts = dict(self.counters)
         for _ in range(3):  # the ingest thread may add a key while we copy
             try:
@@ -251,6 +261,16 @@ class Service:
         if lat.size:
             p50, p99 = np.percentile(lat, [50, 99])
             out["latency_ms"] = {"p50": float(p50), "p99": float(p99), "max": float(lat.max())}
+        if eng.size:
+            p50, p99 = np.percentile(eng, [50, 99])
+            out["engine_ms"] = {
+                "mean": float(eng.mean()),
+                "p50": float(p50),
+                "p99": float(p99),
+                "max": float(eng.max()),
+                "cpu_mean": float(eng_cpu.mean()),
+            }
+        out["cpu_s"] = time.process_time()
         if counts.get("engine_errors", 0):
             out["health"] = "degraded"
         return out

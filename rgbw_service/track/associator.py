@@ -50,11 +50,16 @@ class GatedHungarianAssociator:
         n, k = len(tracks), len(detections)
         if n == 0 or k == 0:
             return np.zeros((n, k)), np.zeros((n, k))
-        zhat = np.empty((n, 2))
-        Sinv = np.empty((n, 2, 2))
-        for i, tr in enumerate(tracks):
-            zhat[i], S = self.updater.innovation(tr.state)
-            Sinv[i] = np.linalg.inv(S)
+        many = getattr(self.updater, "innovation_many", None)
+        if many is not None:  # one stacked inverse (the same bits as one by one)
+            zhat, S = many([tr.state for tr in tracks])
+            Sinv = np.linalg.inv(S)
+        else:
+            zhat = np.empty((n, 2))
+            Sinv = np.empty((n, 2, 2))
+            for i, tr in enumerate(tracks):
+                zhat[i], S = self.updater.innovation(tr.state)
+                Sinv[i] = np.linalg.inv(S)
         nu = detections[None, :, :] - zhat[:, None, :]  # (n, k, 2)
         # d² = νᵀ S⁻¹ ν
         d2 = np.einsum("nki,nij,nkj->nk", nu, Sinv, nu)

@@ -11,6 +11,12 @@ The tracker loop (:mod:`.tracker`) only calls these roles; each is a small class
 
 All positions are metres in the site's world frame; times are UNIX ms in the tracker's API and
 seconds inside the motion model.
+
+A predictor or updater may also offer batched methods (``predict_many(states, t)``,
+``update_many(states, z)``, ``innovation_many(states)``) that give each state exactly what the
+one-state method gives it; the tracker and the associator then call them once per frame
+instead of once per track (a crowd of ~100 tracks costs a few stacked products, not ~100 small
+ones). Roles without them are called one state at a time.
 """
 
 from __future__ import annotations

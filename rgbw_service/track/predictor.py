@@ -6,9 +6,16 @@ With Δ = t₁ − t₀ in seconds and the state s = (x, y, vx, vy),
     P⁻ = F P Fᵀ + Q, Q = q [[Δ³/3 I, Δ²/2 I], [Δ²/2 I, Δ I]]
 
 where q (m²/s³) is the spectral density of the acceleration noise.
+
+:meth:`ConstantVelocityPredictor.predict_many` predicts many states in one stacked product:
+numpy's ``matmul`` runs the same BLAS call on every (4, 4) slice as on a single matrix, so each
+state gets exactly the bits :meth:`~ConstantVelocityPredictor.predict` gives it
+(``tests/test_track_batch_equivalence.py``).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -62,3 +69,30 @@ class ConstantVelocityPredictor:
         # P⁻ = F P Fᵀ + Q
         cov = F @ state.cov @ F.T + process_noise(dt, self.q)
         return GaussianState(t=t, mean=mean, cov=cov)
+
+    def predict_many(self, states: Sequence[GaussianState], t: int) -> list[GaussianState]:
+        """:meth:`predict` of every state, batched over the states of each time (same bits)."""
+        out: list[GaussianState | None] = [None] * len(states)
+        by_t: dict[int, list[int]] = {}
+        for i, s in enumerate(states):
+            by_t.setdefault(s.t, []).append(i)
+        for t0, idx in by_t.items():
+            dt = (t - t0) / 1000.0
+            if dt < 0:
+                raise InputError(f"predict: t={t} is before the state's t={t0}")
+            if dt == 0:
+                for i in idx:
+                    out[i] = states[i]
+                continue
+            F = transition(dt)
+            # s⁻ = F s (one matrix-vector product per state)
+            mean = np.matmul(F, np.array([states[i].mean for i in idx])[:, :, None])[:, :, 0]
+            speed = np.hypot(mean[:, 2], mean[:, 3])
+            for fast in np.flatnonzero(speed > self.max_speed).tolist():
+                mean[fast, 2:] *= self.max_speed / float(speed[fast])
+            # P⁻ = F P Fᵀ + Q
+            cov = np.matmul(np.matmul(F, np.array([states[i].cov for i in idx])), F.T)
+            cov += process_noise(dt, self.q)
+            for k, i in enumerate(idx):
+                out[i] = GaussianState(t=t, mean=mean[k], cov=cov[k])
+        return [s for s in out if s is not None]

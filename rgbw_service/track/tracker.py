@@ -21,6 +21,7 @@ from rgbw_service.track.associator import GatedHungarianAssociator
 from rgbw_service.track.base import (
     Associator,
     Deleter,
+    GaussianState,
     Initiator,
     Predictor,
     Track,
@@ -125,14 +126,20 @@ class Tracker:
         if self._t is not None and t < self._t:
             raise InputError(f"t={t} is before the previous frame's t={self._t} (time order)")
         self._t = t
-        for tr in self.tracks:
-            tr.state = self.predictor.predict(tr.state, t)
+        predicted = _predict_all(self.predictor, [tr.state for tr in self.tracks], t)
+        for tr, state in zip(self.tracks, predicted, strict=True):
+            tr.state = state
         assoc = self.associator.associate(self.tracks, det)
         hit = set()
         a = self.quality_decay
-        for i, j in assoc.pairs:
+        updated = _update_all(
+            self.updater,
+            [self.tracks[i].state for i, _ in assoc.pairs],
+            det[[j for _, j in assoc.pairs]],
+        )
+        for (i, _), state in zip(assoc.pairs, updated, strict=True):
             tr = self.tracks[i]
-            tr.state = self.updater.update(tr.state, det[j])
+            tr.state = state
             tr.hits += 1
             tr.consecutive_misses = 0
             tr.last_hit = t
@@ -158,19 +165,48 @@ class Tracker:
         for tr in self.tracks:
             tl = self.segmenter.current(tr.id)
             tr.tracklet = -1 if tl is None else tl
-        return [self._report(tr, tr.id in hit_ids) for tr in self.tracks if tr.confirmed]
+        return self._report([tr for tr in self.tracks if tr.confirmed], hit_ids)
 
-    def _report(self, tr: Track, detected: bool) -> TrackState:
-        cov = tr.state.cov[:2, :2].copy()
-        lam = float(np.linalg.eigvalsh(cov)[-1])
-        return TrackState(
-            t=tr.state.t,
-            track=tr.id,
-            tracklet=tr.tracklet,
-            xy=tr.state.mean[:2].copy(),
-            velocity=tr.state.mean[2:].copy(),
-            cov=cov,
-            detected=detected,
-            confidence=float(tr.quality),
-            error_m=float(np.sqrt(CHI2_2DOF_95 * max(lam, 0.0))),
-        )
+    def _report(self, tracks: list[Track], hit: set[int]) -> list[TrackState]:
+        """The reported states of ``tracks`` (``hit``: ids detected at this frame)."""
+        if not tracks:
+            return []
+        mean = np.array([tr.state.mean for tr in tracks])
+        cov = np.array([tr.state.cov[:2, :2] for tr in tracks])
+        # one stacked eigen-decomposition (the same bits as one by one)
+        lam = np.linalg.eigvalsh(cov)[:, -1].tolist()
+        return [
+            TrackState(
+                t=tr.state.t,
+                track=tr.id,
+                tracklet=tr.tracklet,
+                xy=mean[i, :2],
+                velocity=mean[i, 2:],
+                cov=cov[i],
+                detected=tr.id in hit,
+                confidence=float(tr.quality),
+                error_m=float(np.sqrt(CHI2_2DOF_95 * max(lam[i], 0.0))),
+            )
+            for i, tr in enumerate(tracks)
+        ]
+
+
+def _predict_all(predictor: Predictor, states: list[GaussianState], t: int) -> list[GaussianState]:
+    """Every state predicted to ``t``: in one batch when the predictor offers ``predict_many``."""
+    many = getattr(predictor, "predict_many", None)
+    if many is not None:
+        out: list[GaussianState] = many(states, t)
+        return out
+    return [predictor.predict(s, t) for s in states]
+
+
+def _update_all(
+    updater: Updater, states: list[GaussianState], z: np.ndarray
+) -> list[GaussianState]:
+    """State i updated with detection ``z[i]``: in one batch when the updater offers
+    ``update_many``."""
+    many = getattr(updater, "update_many", None)
+    if many is not None:
+        out: list[GaussianState] = many(states, z)
+        return out
+    return [updater.update(s, zi) for s, zi in zip(states, z, strict=True)]
