@@ -75,7 +75,15 @@ def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixt
     )
     assert eval_cli.run(args) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"method", "devices", "anchors", "accuracy", "accuracy_after_10s"}
+    assert set(out) == {
+        "method",
+        "devices",
+        "anchors",
+        "accuracy",
+        "accuracy_after_10s",
+        "carrier_tracked",
+        "accuracy_when_tracked",
+    }
     assert out["method"] == "hungarian"
 
 
@@ -90,3 +98,35 @@ def test_eval_identity_rejects_unknown_method(scene: tuple[Path, Path]) -> None:
 
 def test_eval_defaults_to_localization() -> None:
     assert _parse(["x", "--method", "m"]).task == "localization"
+
+
+def test_detections_are_cached_per_recording_and_detector(
+    scene: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from rgbw_service.methods import registry
+    from rgbw_service.track.evaluate import detections_path, localize_recording
+
+    rec_dir, model = scene
+    rec = Recording(rec_dir)
+    first = localize_recording(rec, detector="ring-only", model=model, cache_dir=tmp_path)
+    assert detections_path(tmp_path, rec, "ring-only", model).exists()
+
+    def no_localizer(*args: object) -> None:
+        raise AssertionError("the cache was not used")
+
+    monkeypatch.setattr(registry, "build", no_localizer)
+    again = localize_recording(rec, detector="ring-only", model=model, cache_dir=tmp_path)
+    assert sorted(again) == sorted(first)
+    for t, xy in first.items():
+        np.testing.assert_array_equal(again[t], xy)
+        assert again[t].shape == (len(xy), 2)
+
+
+def test_untracked_carriers_count_as_wrong(scene: tuple[Path, Path]) -> None:
+    rec_dir, model = scene
+    run = run_recording(Recording(rec_dir), model=model, detector="noisy-truth")
+    for m in ("greedy", "hungarian", "temporal"):
+        s = identity_summary(run, m)
+        # a device is right only where its carrier is tracked: accuracy = coverage × the rest
+        assert s["accuracy"] == pytest.approx(s["carrier_tracked"] * s["accuracy_when_tracked"])
+        assert 0.0 < s["carrier_tracked"] <= 1.0

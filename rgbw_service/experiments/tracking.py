@@ -5,8 +5,14 @@ For every evaluation seed a calibration walk (``SimConfig(calibration=True)``, s
 size is simulated and the three identity methods run side by side on the same tracks:
 ``greedy`` and ``hungarian`` (the paper's model) at every anchor point, ``temporal`` (ours).
 Printed: the correct-assignment rate (all anchors, and anchors ≥ 10 s after the device was
-first heard) beside the paper's numbers, tracking MOTA / IDF1, and with ``--plot`` the accuracy
-against observation time. Seeds 1–9 were used for tuning; the default seeds are never those.
+first heard) beside the paper's numbers, the share of pairs whose carrier is tracked at all (the
+ceiling of every method: the others count as wrong), tracking MOTA / IDF1, and with ``--plot``
+the accuracy against observation time. Seeds 1–9 and 500–503 were used for tuning; the
+default seeds are never those.
+
+A localizer's detections are cached per (recording, detector, model) in
+``WORKDIR/detections`` (``--workdir``), so that identity experiments re-run in seconds; delete
+the directory after changing a localizer.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from rgbw_service.track.evaluate import (
     NOISY_TRUTH,
     accuracy_curve,
     identity_summary,
+    is_noisy_truth,
     run_recording,
 )
 from rgbw_service.track.metrics import mot_scores
@@ -35,7 +42,8 @@ PAPER_TABLE3 = {2: (61.7, 64.0), 4: (52.0, 57.2), 6: (45.6, 53.4), 8: (36.1, 45.
                 10: (27.3, 30.2), 12: (21.0, 28.6)}  # fmt: skip
 """Paper Table 3: people → (greedy %, "our model" %)."""
 
-TUNING_SEEDS = frozenset(range(1, 10))
+TUNING_SEEDS = frozenset(range(1, 10)) | frozenset(range(500, 504))
+"""Seeds used for tuning: 1–9 (the tracklet model), 500–503 (with real localizers, issue #5)."""
 
 
 def _model(workdir: Path, seed: int, seconds: float, preset: str) -> Path:
@@ -75,15 +83,21 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             cfg = SimConfig.model_validate(
                 {"preset": args.preset, "people": n, "seed": seed, "seconds": args.seconds}
             )
-            rec_dir = workdir / f"scene-{args.preset}-{n}-{seed}"
+            rec_dir = workdir / f"scene-{args.preset}-{n}-{seed}-{args.seconds:g}s"
             if not rec_dir.exists():
                 simulate(cfg, rec_dir)
-            run = run_recording(Recording(rec_dir), model=model, detector=args.detector, seed=seed)
+            run = run_recording(
+                Recording(rec_dir),
+                model=model,
+                detector=args.detector,
+                seed=seed,
+                cache_dir=workdir / "detections",
+            )
             res: dict[str, Any] = {"seed": seed, "ms_per_frame_tracker": run.ms_per_frame}
             for m in METHODS:
                 s = identity_summary(run, m)
                 res[m] = s
-                for k in ("accuracy", "accuracy_after_10s"):
+                for k in ("accuracy", "accuracy_after_10s", "carrier_tracked"):
                     agg.setdefault(f"{m}.{k}", []).append(s[k] * s["anchors"])
                 agg.setdefault(f"{m}.anchors", []).append(s["anchors"])
                 curve = accuracy_curve(run.anchors[m], run)
@@ -99,7 +113,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         row: dict[str, Any] = {"people": n, "seeds": per_seed}
         for m in METHODS:
             pairs = sum(agg[f"{m}.anchors"])
-            for k in ("accuracy", "accuracy_after_10s"):
+            for k in ("accuracy", "accuracy_after_10s", "carrier_tracked"):
                 row[f"{m}_{k}"] = sum(agg[f"{m}.{k}"]) / pairs if pairs else math.nan
         row["mota"] = sum(agg["mota"]) / len(agg["mota"])
         row["idf1"] = sum(agg["idf1"]) / len(agg["idf1"])
@@ -110,7 +124,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     }
     return {
         "detector": args.detector,
-        "detector_note": "truth + noise, NOT a localizer" if args.detector == NOISY_TRUTH else "",
+        "detector_note": "truth + noise, NOT a localizer" if is_noisy_truth(args.detector) else "",
         "preset": args.preset,
         "seeds": list(args.seeds),
         "seconds": args.seconds,
@@ -124,13 +138,14 @@ def _print(out: dict[str, Any]) -> None:
     note = f" ({out['detector_note']})" if out["detector_note"] else ""
     print(f"Table 3 — detector {out['detector']}{note}, {out['preset']}, seeds {out['seeds']}")
     print("people | paper greedy | paper model | greedy | hungarian | temporal | temporal≥10s "
-          "| MOTA  | IDF1")  # fmt: skip
+          "| tracked | MOTA  | IDF1")  # fmt: skip
     for r in out["rows"]:
         pg, pm = PAPER_TABLE3.get(r["people"], (math.nan, math.nan))
         print(
             f"{r['people']:6d} | {pg:11.1f}% | {pm:10.1f}% | {100 * r['greedy_accuracy']:5.1f}% "
             f"| {100 * r['hungarian_accuracy']:8.1f}% | {100 * r['temporal_accuracy']:7.1f}% "
-            f"| {100 * r['temporal_accuracy_after_10s']:11.1f}% | {r['mota']:.3f} "
+            f"| {100 * r['temporal_accuracy_after_10s']:11.1f}% "
+            f"| {100 * r['temporal_carrier_tracked']:6.1f}% | {r['mota']:.3f} "
             f"| {r['idf1']:.3f}"
         )
 
@@ -161,7 +176,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[1000, 1001])
     p.add_argument("--seconds", type=float, default=40.0, help="scene length, s")
     p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
-    p.add_argument("--detector", default="cascade", help=f"localizer name or {NOISY_TRUTH}")
+    p.add_argument(
+        "--detector",
+        default="cascade",
+        help=f"localizer name, {NOISY_TRUTH} or {NOISY_TRUTH}:SD:MISS (truth + N(0, SD²), misses)",
+    )
     p.add_argument("--calib-offset", type=int, default=50_000, help="calibration seed offset")
     p.add_argument("--calib-seconds", type=float, default=120.0)
     p.add_argument("--workdir", type=Path, default=None, help="keep recordings here")

@@ -8,6 +8,7 @@ are labelled as such.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
@@ -22,14 +23,18 @@ from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.stream.frames import FrameBundle
 from rgbw_service.track.identity.temporal import TemporalParams
 from rgbw_service.track.pipeline import (
+    CLEAN_TRACKING,
+    LOCALIZER_TRACKING,
     IdentityPipeline,
     IdentityRun,
     Method,
+    TrackerConfig,
     recording_frames,
     run_identity,
 )
 
 NOISY_TRUTH = "noisy-truth"
+CACHE_VERSION = 1
 AFTER_MS = 10_000
 CURVE_EDGES_S = (0.0, 2.0, 5.0, 10.0, 20.0, 40.0, float("inf"))
 """Bins of the time since a device was first heard, s (the accuracy-vs-time curve)."""
@@ -52,6 +57,77 @@ class NoisyTruthDetector:
         return np.asarray(xy + self._rng.normal(0.0, self.sd, xy.shape))
 
 
+def tracking_for(detector: str) -> TrackerConfig:
+    """The tracker parameters for a detector's error profile."""
+    return CLEAN_TRACKING if is_noisy_truth(detector) else LOCALIZER_TRACKING
+
+
+def is_noisy_truth(detector: str) -> bool:
+    return detector == NOISY_TRUTH or detector.startswith(NOISY_TRUTH + ":")
+
+
+def noisy_truth(detector: str, *, seed: int = 0) -> NoisyTruthDetector:
+    """``noisy-truth`` (sd 0.1 m, 5 % misses) or ``noisy-truth:SD:MISS`` (metres, share)."""
+    parts = detector.split(":")[1:]
+    try:
+        values = [float(x) for x in parts]
+    except ValueError:
+        values = []
+    if len(parts) not in (0, 2) or len(values) != len(parts):
+        raise InputError(
+            f"--detector: expected {NOISY_TRUTH} or {NOISY_TRUTH}:SD:MISS, got {detector!r}"
+        )
+    if not values:
+        return NoisyTruthDetector(seed=seed)
+    return NoisyTruthDetector(sd=values[0], miss=values[1], seed=seed)
+
+
+def detections_path(cache_dir: Path, recording: Recording, detector: str, model: Path) -> Path:
+    """Where the detections of ``detector`` on ``recording`` (with radio ``model``) are kept."""
+    return cache_dir / f"det-{recording.directory.name}-{detector}-{model.stem}.npz"
+
+
+def localize_recording(
+    recording: Recording, *, detector: str, model: Path, cache_dir: Path | None = None
+) -> dict[int, np.ndarray]:
+    """Frame time (UNIX ms) → the localizer's detections, ndarray of shape (k, 2), metres.
+
+    With ``cache_dir`` the detections are read from, or written to, one ``.npz`` per
+    (recording, detector, model): identity experiments then re-run without the localizer.
+    Delete the file (or the directory) after changing a localizer.
+    """
+    from rgbw_service.evaluation.runner import iter_frames
+    from rgbw_service.methods import registry
+
+    path = None if cache_dir is None else detections_path(cache_dir, recording, detector, model)
+    if path is not None and path.exists():
+        with np.load(path) as z:
+            if int(z["version"]) == CACHE_VERSION:
+                t, off, xy = z["t"], z["offsets"], z["xy"]
+                return {int(t[i]): xy[off[i] : off[i + 1]] for i in range(len(t))}
+    loc = registry.build(detector, recording.site, model)
+    out = {
+        fb.t: np.asarray(loc.localize(fb), dtype=float).reshape(-1, 2)
+        for fb in iter_frames(recording)
+    }
+    ts = sorted(out)
+    sizes = [len(out[k]) for k in ts]
+    if path is not None and not sum(sizes):
+        warnings.warn(f"{detector} found nobody in {recording.directory}: not cached", stacklevel=2)
+    elif path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(
+            tmp,
+            version=CACHE_VERSION,
+            t=np.array(ts, dtype=np.int64),
+            offsets=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+            xy=np.vstack([out[k] for k in ts]) if ts else np.zeros((0, 2)),
+        )
+        tmp.replace(path)
+    return out
+
+
 def run_recording(
     recording: Recording,
     *,
@@ -60,8 +136,14 @@ def run_recording(
     methods: Sequence[Method] = ("greedy", "hungarian", "temporal"),
     params: TemporalParams | None = None,
     seed: int = 0,
+    cache_dir: Path | None = None,
+    tracking: TrackerConfig | None = None,
 ) -> IdentityRun:
-    """Run the identity methods on a recording with the given detector and radio model."""
+    """Run the identity methods on a recording with the given detector and radio model.
+
+    ``tracking`` defaults to :data:`CLEAN_TRACKING` for noisy truth and
+    :data:`LOCALIZER_TRACKING` for a localizer.
+    """
     from rgbw_service.radio.model import load_model
     from rgbw_service.radio.pipeline import WPipeline
 
@@ -69,17 +151,21 @@ def run_recording(
     if not recording.has_truth:
         raise InputError(f"{recording.directory}: the identity task needs truth.csv")
     radio = load_model(model, site)
-    if detector == NOISY_TRUTH:
-        detect: Any = NoisyTruthDetector(seed=seed)
+    if is_noisy_truth(detector):
+        detect: Any = noisy_truth(detector, seed=seed)
     else:
-        from rgbw_service.methods import registry
-
-        loc = registry.build(detector, site, model)
+        by_t = localize_recording(recording, detector=detector, model=model, cache_dir=cache_dir)
 
         def detect(frame: FrameBundle, truth: TruthFrame) -> np.ndarray:
-            return np.asarray(loc.localize(frame), dtype=float).reshape(-1, 2)
+            return by_t[frame.t]
 
-    pipe = IdentityPipeline(site, WPipeline(site, radio), methods=methods, params=params)
+    pipe = IdentityPipeline(
+        site,
+        WPipeline(site, radio),
+        methods=methods,
+        params=params,
+        tracker=(tracking or tracking_for(detector)).build(),
+    )
     return run_identity(recording_frames(recording), detect, pipe)
 
 
@@ -115,4 +201,29 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
         "anchors": pairs,
         "accuracy": acc,
         "accuracy_after_10s": acc10,
+        **tracked_summary(run, method),
+    }
+
+
+def tracked_summary(run: IdentityRun, method: str) -> dict[str, float]:
+    """How much of the error is the tracker's: the pairs whose carrier has a track at all.
+
+    ``carrier_tracked`` is the share of scored (device, anchor) pairs at which some confirmed
+    track is matched (within 1 m) to the device's carrier: no method can be right on the
+    others, which still count as wrong in ``accuracy``. ``accuracy_when_tracked`` is the
+    accuracy over the tracked pairs only (a diagnostic, not the issue's metric).
+    """
+    good = covered = total = 0
+    for a, people in zip(run.anchors[method], run.tracked, strict=True):
+        for dev in a.devices:
+            if dev not in run.carrier:
+                continue
+            total += 1
+            if run.carrier[dev] in people:
+                covered += 1
+                good += int(a.assigned.get(dev) == run.carrier[dev])
+    nan = float("nan")
+    return {
+        "carrier_tracked": covered / total if total else nan,
+        "accuracy_when_tracked": good / covered if covered else nan,
     }

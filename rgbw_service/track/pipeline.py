@@ -32,6 +32,48 @@ Method = Literal["greedy", "hungarian", "temporal"]
 METHODS: tuple[Method, ...] = ("greedy", "hungarian", "temporal")
 
 
+@dataclass(frozen=True)
+class TrackerConfig:
+    """The tracker's role parameters (``docs/tracking.md``).
+
+    Attributes
+    ----------
+    q : white-noise acceleration of the predictor, m²/s³
+    r : detection noise sd of the updater, m (match it to the localizer's error)
+    max_distance : association cap, m
+    min_hits : hits to confirm a track
+    max_coast_ms : a confirmed track ends after this long without a detection, ms
+    """
+
+    q: float = 1.0
+    r: float = 0.2
+    max_distance: float = 1.0
+    min_hits: int = 3
+    max_coast_ms: int = 1500
+
+    def build(self) -> Tracker:
+        from rgbw_service.track.associator import GatedHungarianAssociator
+        from rgbw_service.track.deleter import CoastingDeleter
+        from rgbw_service.track.initiator import MOfNInitiator
+        from rgbw_service.track.predictor import ConstantVelocityPredictor
+        from rgbw_service.track.updater import PositionUpdater
+
+        up = PositionUpdater(r=self.r)
+        return Tracker(
+            predictor=ConstantVelocityPredictor(q=self.q),
+            updater=up,
+            associator=GatedHungarianAssociator(up, max_distance=self.max_distance),
+            initiator=MOfNInitiator(min_hits=self.min_hits),
+            deleter=CoastingDeleter(max_coast_ms=self.max_coast_ms),
+        )
+
+
+CLEAN_TRACKING = TrackerConfig()
+"""For detections within ≈ 0.1 m (noisy truth): the tracker's defaults."""
+LOCALIZER_TRACKING = TrackerConfig(q=0.5, r=0.35)
+"""For a real localizer's detections (errors ≈ 0.3–0.5 m; tuned on seeds 500–501)."""
+
+
 class WFrame(Protocol):
     @property
     def devices(self) -> Sequence[WObservation]: ...
@@ -161,12 +203,15 @@ class IdentityRun:
     carrier : device → the person who carries it (from truth)
     first_heard : device → UNIX ms of its first RSS sample
     frames : per frame (t, truth, records by method) for the tracking metrics
+    tracked : per frame, the truth people that some confirmed track is matched to (a device
+        whose carrier is not among them cannot be assigned correctly at that frame)
     """
 
     anchors: dict[str, list[AnchorAssignment]] = field(default_factory=dict)
     carrier: dict[str, int] = field(default_factory=dict)
     first_heard: dict[str, int] = field(default_factory=dict)
     frames: list[tuple[TruthFrame, Mapping[str, list[PersonRecord]]]] = field(default_factory=list)
+    tracked: list[frozenset[int]] = field(default_factory=list)
     ms_per_frame: float = 0.0
 
 
@@ -198,6 +243,7 @@ def run_identity(
         for d in res.fresh:
             run.first_heard.setdefault(d, fb.t)
         owner = match_tracks(res.tracks, tf)
+        run.tracked.append(frozenset(owner.values()))
         for m in pipeline.methods:
             a = res.assigned[m]
             run.anchors[m].append(

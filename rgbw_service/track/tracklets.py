@@ -12,8 +12,12 @@ Each new tracklet carries *links* to the tracklets it may continue:
 - ``continue``: the same track's previous tracklet (the tracker's own choice);
 - ``switch``: the previous tracklets of the other tracks in its old or new group (the tracker
   may have swapped identities inside the ambiguity);
-- ``rebirth``: for a newly confirmed track, tracklets that ended in the last ``relink_ms``
-  (a person leaving and re-entering, or lost in an occlusion).
+- ``rebirth``: for a newly confirmed track, tracklets whose track died in the last
+  ``relink_ms`` (a person leaving and re-entering, lost in an occlusion, or a track broken by
+  the localizer's misses) and that the newcomer can have reached: with Δt the time since the
+  dead tracklet's last detection at p and x the newcomer's position,
+
+      ‖x − p‖ ≤ rebirth_margin + rebirth_speed · Δt.
 
 Tracks are then chains of tracklets; the identity model (:mod:`.identity.temporal`) chooses, per
 device, the best chain through these links.
@@ -51,6 +55,7 @@ class Tracklet:
     track : the track it belongs to
     start, end : UNIX ms of its first and last frame (``end`` is None while it is open)
     links : possible predecessors
+    last_xy, last_t : position (metres) and UNIX ms of the track's last detection in it
     """
 
     id: int
@@ -58,6 +63,8 @@ class Tracklet:
     start: int
     links: tuple[Link, ...] = ()
     end: int | None = None
+    last_xy: tuple[float, float] | None = None
+    last_t: int | None = None
 
 
 @dataclass(frozen=True)
@@ -122,9 +129,13 @@ class TrackletSegmenter:
     Parameters
     ----------
     relink_ms : a newly confirmed track may continue a tracklet that ended this recently, ms
+    rebirth_speed, rebirth_margin : the reach of a rebirth link (m/s and m, see above;
+        ``rebirth_speed=inf`` links every recently dead tracklet)
     """
 
     relink_ms: int = 30_000
+    rebirth_speed: float = 2.0
+    rebirth_margin: float = 1.0
     _next: int = 0
     _open: dict[int, Tracklet] = field(default_factory=dict)  # track id → open tracklet
     _group: dict[int, frozenset[int]] = field(default_factory=dict)
@@ -135,6 +146,13 @@ class TrackletSegmenter:
         self._next += 1
         self._open[track] = tl
         return tl
+
+    def _reachable(self, e: Tracklet, xy: np.ndarray, t: int) -> bool:
+        """Whether a track confirmed at ``xy`` at ``t`` may continue the dead tracklet e."""
+        if e.last_xy is None or e.last_t is None or not np.isfinite(self.rebirth_speed):
+            return True
+        reach = self.rebirth_margin + self.rebirth_speed * max(t - e.last_t, 0) / 1000.0
+        return bool(np.hypot(xy[0] - e.last_xy[0], xy[1] - e.last_xy[1]) <= reach)
 
     def relinkable(self) -> set[int]:
         """Ids of the ended tracklets a new track may still continue."""
@@ -158,6 +176,11 @@ class TrackletSegmenter:
         """
         ended: list[int] = []
         died: list[int] = []
+        for i, _ in association.pairs:  # the open tracklets' last detected positions
+            tl = self._open.get(tracks[i].id)
+            if tl is not None:
+                xy = tracks[i].state.mean
+                tl.last_xy, tl.last_t = (float(xy[0]), float(xy[1])), t
         for tid in deleted:
             tl = self._open.pop(tid, None)
             self._group.pop(tid, None)
@@ -177,14 +200,20 @@ class TrackletSegmenter:
         # new tracklets that name it (a crowd re-segments ~100 tracks × ~100 links at once;
         # allocating each would cost time and, worse, trigger garbage-collector passes)
         switch = {tid: Link(k, "switch") for tid, k in previous.items()}
-        rebirth: tuple[Link, ...] | None = None
+        rebirth: dict[int, Link] = {}
         started: list[Tracklet] = []
+        by_id = {tracks[i].id: tracks[i] for i in rows}
         for tid in ids:
             new_group = groups[tid]
             if tid not in self._open:  # newly confirmed
-                if rebirth is None:
-                    rebirth = tuple(Link(e.id, "rebirth") for e in self._ended)
-                started.append(self._new(tid, t, rebirth))
+                xy = by_id[tid].state.mean[:2]
+                links = []
+                for e in self._ended:
+                    if self._reachable(e, xy, t):
+                        if e.id not in rebirth:
+                            rebirth[e.id] = Link(e.id, "rebirth")
+                        links.append(rebirth[e.id])
+                started.append(self._new(tid, t, links))
                 self._group[tid] = new_group
                 continue
             old_group = self._group.get(tid, frozenset((tid,)))
@@ -196,6 +225,8 @@ class TrackletSegmenter:
             old = self._open[tid]
             old.end = t
             ended.append(old.id)
-            started.append(self._new(tid, t, links))
+            new = self._new(tid, t, links)
+            new.last_xy, new.last_t = old.last_xy, old.last_t
+            started.append(new)
             self._group[tid] = new_group
         return TrackletEvents(started=tuple(started), ended=tuple(ended), died=tuple(died))

@@ -43,7 +43,15 @@ Chains
     S_{ik} = max_{p → k} (S_{ip} − c_{p→k}) with c = 0 for ``continue``, c_sw for ``switch``
     and c_rb for ``rebirth`` links (the latter competing with a fresh start at 0).
 
-Assignment
+Where the device is now (``position_weight`` β > 0)
+    The chain score is what a device *did*; with a real localizer's broken, mixed tracks it
+    is short and impure. The device's latest W-only position wᵢ (centre of mass of its rings,
+    at most ``position_ms`` old) adds the paper's anchor evidence, on the same relative scale:
+
+    .. math:: M_{ij} = S_{ij} + \beta \left[\log \mathcal N(t_j; w_i, \sigma_w^2 I)
+              - \log \tfrac1J \textstyle\sum_{j'} \mathcal N(t_{j'}; w_i, \sigma_w^2 I)\right]
+
+Assignment (on M; M = S when β = 0)
     P(j | i) ∝ (1 − π₀)/J · e^{S_ij} and P(∅ | i) ∝ π₀ (carrier not tracked). The joint answer
     maximises Σ S_ij over assignments where a track takes at most two devices (the second pays
     c₂: one person may carry two phones) and a device may stay unassigned at a reward of m₀;
@@ -98,6 +106,7 @@ class TemporalParams:
     null_prior : π₀
     active_ms : a device not heard for this long is dropped from the assignment, ms
     relink_ms : evidence on a tracklet that died is kept this long (for rebirth links), ms
+    position_weight, position_sd, position_ms : β, σ_w (m) and the oldest usable wᵢ (ms)
     """
 
     prior_offset_sd: float = 0.25
@@ -115,9 +124,15 @@ class TemporalParams:
     null_prior: float = 0.1
     active_ms: int = 5000
     relink_ms: int = 30_000
+    position_weight: float = 0.0
+    position_sd: float = 1.0
+    position_ms: int = 1500
 
     def __post_init__(self) -> None:
-        positive = ("prior_offset_sd", "prior_slope_sd", "noise_sd", "evidence_weight", "memory_s")
+        positive: tuple[str, ...] = ("prior_offset_sd", "prior_slope_sd", "noise_sd")
+        positive += ("evidence_weight", "memory_s", "position_sd")
+        if self.position_weight < 0:
+            raise InputError(f"position_weight: expected ≥ 0, got {self.position_weight}")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise InputError(f"{name}: expected a positive value, got {getattr(self, name)}")
@@ -177,6 +192,7 @@ class TemporalIdentity:
         self._first: dict[str, int] = {}
         self._died: dict[int, int] = {}  # tracklet → UNIX ms it died
         self._now = 0
+        self._pos: dict[str, tuple[int, tuple[float, float]]] = {}  # device → (t, wᵢ)
 
     @classmethod
     def for_site(cls, site: Site, params: TemporalParams | None = None) -> TemporalIdentity:
@@ -312,6 +328,8 @@ class TemporalIdentity:
                 # S ← S e^{−Δt/τ}
                 self._score[row] *= float(np.exp(-(t - last) / 1000.0 / p.memory_s))
             self._last[o.device] = t
+            if o.position is not None:
+                self._pos[o.device] = (t, o.position)
             self._last_t[row] = t
             rings = [r for r in o.rings if r.antenna in self._ant]
             if rings:
@@ -405,9 +423,27 @@ class TemporalIdentity:
 
     def posterior(self, device: str, tracks: Sequence[TrackState]) -> dict[int | None, float]:
         """P(j | device) over the tracks' ids and None ("not tracked")."""
-        post = self._posterior(self.scores([device], tracks))[0]
+        M = self.scores([device], tracks) + self._position_evidence(self._now, [device], tracks)
+        post = self._posterior(M)[0]
         out: dict[int | None, float] = {tr.track: float(post[j]) for j, tr in enumerate(tracks)}
         out[None] = float(post[-1])
+        return out
+
+    def _position_evidence(
+        self, t: int, devices: Sequence[str], tracks: Sequence[TrackState]
+    ) -> np.ndarray | float:
+        """β [log N(t_j; w_i, σ_w²) − log mean_j′ N(t_j′; w_i, σ_w²)], (D, J); 0 when β = 0."""
+        p = self.params
+        if p.position_weight <= 0 or not tracks:
+            return 0.0
+        txy = np.array([tr.xy for tr in tracks], dtype=float)
+        out = np.zeros((len(devices), len(tracks)))
+        for i, dev in enumerate(devices):
+            tw = self._pos.get(dev)
+            if tw is None or t - tw[0] > p.position_ms:
+                continue
+            ll = -0.5 * np.sum((txy - np.asarray(tw[1])) ** 2, axis=1) / p.position_sd**2
+            out[i] = p.position_weight * (ll - (logsumexp(ll) - np.log(len(tracks))))
         return out
 
     def assign(self, t: int, tracks: Sequence[TrackState]) -> dict[str, DeviceAssignment]:
@@ -416,7 +452,7 @@ class TemporalIdentity:
         if not devices:
             return {}
         p = self.params
-        M = self.scores(devices, tracks)
+        M = self.scores(devices, tracks) + self._position_evidence(t, devices, tracks)
         D, J = M.shape
         null = np.full((D, D), _BIG)
         np.fill_diagonal(null, -p.min_score)

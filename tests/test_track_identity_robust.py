@@ -1,0 +1,65 @@
+"""Identity with a real localizer's errors: gated rebirth links and the W-position evidence."""
+
+from __future__ import annotations
+
+import numpy as np
+from track_fakes import ANTENNAS, FPS
+
+from rgbw_service.track import Tracker
+from rgbw_service.track.identity import Observation, TemporalIdentity
+from rgbw_service.track.identity.temporal import TemporalParams
+from rgbw_service.track.tracker import TrackState
+from rgbw_service.track.tracklets import TrackletSegmenter
+
+
+def _t(k: int) -> int:
+    return round(k * 1000 / FPS)
+
+
+def _rebirth_links(new_xy: list[float], segmenter: TrackletSegmenter) -> list[str]:
+    """A track at (2, 2) dies; a track appears at ``new_xy``: the kinds of its links."""
+    tr = Tracker(segmenter=segmenter)
+    k = 0
+    for _ in range(20):
+        tr.update(_t(k), np.array([[2.0, 2.0]]))
+        k += 1
+    for _ in range(25):  # lost just beyond the 1.5 s coasting time
+        tr.update(_t(k), np.zeros((0, 2)))
+        k += 1
+    started = []
+    for _ in range(5):
+        tr.update(_t(k), np.array([new_xy]))
+        started += list(tr.events.started)
+        k += 1
+    assert started
+    return [link.kind for link in started[0].links]
+
+
+def test_rebirth_links_only_reachable_tracklets() -> None:
+    # 1.7 s after the last detection the reach is 1 m + 2 m/s · 1.7 s ≈ 4.4 m
+    assert _rebirth_links([3.0, 2.5], TrackletSegmenter()) == ["rebirth"]
+    assert _rebirth_links([7.5, 7.5], TrackletSegmenter()) == []
+    ungated = TrackletSegmenter(rebirth_speed=float("inf"))
+    assert _rebirth_links([7.5, 7.5], ungated) == ["rebirth"]
+
+
+def _track(tid: int, xy: tuple[float, float]) -> TrackState:
+    return TrackState(0, tid, tid, np.array(xy), np.zeros(2), np.eye(2) * 0.01, True, 1.0, 0.2)
+
+
+def test_position_evidence_assigns_a_device_without_chain_evidence() -> None:
+    tracks = [_track(0, (2.0, 2.0)), _track(1, (6.0, 6.0))]
+    obs = [Observation("d", (), (5.6, 6.2))]  # no rings: no chain evidence at all
+    plain = TemporalIdentity(ANTENNAS, 5.66)
+    plain.observe(0, obs, tracks)
+    assert plain.scores(["d"], tracks).tolist() == [[0.0, 0.0]]
+    near = TemporalIdentity(ANTENNAS, 5.66, TemporalParams(position_weight=1.0))
+    near.observe(0, obs, tracks)
+    a = near.assign(0, tracks)
+    assert a["d"].track == 1
+    post = near.posterior("d", tracks)
+    assert post[1] > post[0]
+    assert abs(sum(post.values()) - 1.0) < 1e-12
+    # a W position older than position_ms no longer counts
+    stale = near.assign(5000, tracks)
+    assert stale == {} or stale["d"].confidence < a["d"].confidence
