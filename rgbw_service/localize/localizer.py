@@ -17,6 +17,7 @@ from rgbw_service.errors import InputError
 from rgbw_service.localize.baselines import asp, o_lasso, rgbw_asp, scoop
 from rgbw_service.localize.build import RadioBounds, build_dictionary
 from rgbw_service.localize.cascade import cascade
+from rgbw_service.localize.completion import CompletionResult, rgbw_complete
 from rgbw_service.localize.detect import extract_detections
 from rgbw_service.localize.dictionary import DEFAULT_FILL, Dictionary
 from rgbw_service.localize.observation import Observation, make_observation
@@ -33,6 +34,8 @@ class Params:
     Chosen on a development scene (seed 1, calibration seed 100) that no experiment uses;
     ``fill`` (κ) re-measured on calibration seed 5 with the camera-facing rectangles;
     ``device_ring_weight`` is the ``ring_weight`` of ``cascade-device`` (not tuned).
+    ``complete_*`` are the ``rgbw-complete`` tunables (:mod:`.completion`), chosen on the
+    development scenes of seeds 1 and 4 (calibration seed 2), which no experiment reports.
     """
 
     noise: float = 0.25
@@ -42,6 +45,10 @@ class Params:
     threshold: float = 0.5
     radius: float = 0.4
     device_ring_weight: float = 0.2
+    complete_ring_weight: float = 1.0
+    complete_hidden_support: float = 0.5
+    complete_min_gain: float = 0.25
+    complete_exclusion: float = 0.4
 
 
 def _cascade(d: Dictionary, o: Observation, p: Params) -> np.ndarray:
@@ -52,6 +59,20 @@ def _cascade_device(d: Dictionary, o: Observation, p: Params) -> np.ndarray:
     return cascade(d, o, noise=p.noise, min_support=p.min_support, rings="device").occupancy
 
 
+def _complete(d: Dictionary, o: Observation, p: Params) -> CompletionResult:
+    return rgbw_complete(
+        d,
+        o,
+        noise=p.noise,
+        min_support=p.min_support,
+        hidden_support=p.complete_hidden_support,
+        exclusion=p.complete_exclusion,
+        min_gain=p.complete_min_gain,
+        threshold=p.threshold,
+        radius=p.radius,
+    )
+
+
 METHODS: Mapping[str, tuple[bool, Callable[[Dictionary, Observation, Params], np.ndarray]]] = {
     "asp": (False, lambda d, o, p: asp(d, o, noise=p.noise, min_support=p.min_support)),
     "o-lasso": (False, lambda d, o, p: o_lasso(d, o, noise=p.noise, min_support=p.min_support)),
@@ -59,8 +80,23 @@ METHODS: Mapping[str, tuple[bool, Callable[[Dictionary, Observation, Params], np
     "rgbw-asp": (True, lambda d, o, p: rgbw_asp(d, o, noise=p.noise, min_support=p.min_support)),
     "cascade": (True, _cascade),
     "cascade-device": (True, _cascade_device),
+    "rgbw-complete": (True, lambda d, o, p: _complete(d, o, p).occupancy),
 }
 """name → (uses W, solver)."""
+
+DIRECT: Mapping[str, Callable[[Dictionary, Observation, Params], CompletionResult]] = {
+    "rgbw-complete": _complete,
+}
+"""Methods that return their detections themselves (:mod:`.completion`)."""
+
+
+def _ring_weight(method: str, p: Params) -> float:
+    """γ's ``ring_weight`` of ``method`` (most use ``Params.ring_weight``)."""
+    if method == "cascade-device":
+        return p.device_ring_weight
+    if method == "rgbw-complete":
+        return p.complete_ring_weight
+    return p.ring_weight
 
 
 class SparseLocalizer:
@@ -98,11 +134,7 @@ class SparseLocalizer:
             site,
             bounds,
             camera=self.camera.id,
-            ring_weight=(
-                self.params.device_ring_weight
-                if method == "cascade-device"
-                else self.params.ring_weight
-            ),
+            ring_weight=_ring_weight(method, self.params),
             fill=self.params.fill,
         )
         self.pipeline = WPipeline(site, model) if self.uses_w and model else None
@@ -132,6 +164,9 @@ class SparseLocalizer:
 
     def localize(self, frame: FrameBundle) -> np.ndarray:
         """Detections of the frame: ndarray of shape (k, 2), metres."""
+        direct = DIRECT.get(self.method)
+        if direct is not None:
+            return direct(self.dictionary, self.observe(frame), self.params).detections
         x = self.occupancy(frame)
         return extract_detections(
             self.dictionary.foreground.xy,

@@ -49,6 +49,12 @@ _ENTRIES = (
         True,
         "RGB-W",
     ),
+    (
+        "rgbw-complete",
+        "RGB-W (ours): o-lasso first, then one unit per device the camera does not resolve",
+        True,
+        "RGB-W",
+    ),
 )
 
 for _name, _summary, _needs, _family in _ENTRIES:
