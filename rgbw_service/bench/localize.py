@@ -132,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
         # fast against the OSQP reference on identical problems (full size by default)
         ref_step = args.ref_step or (0.4 if rings == "device" else 0.1)
         fl = _frames(wd, 12, ref_step, args.ref_frames)
-        lr = SparseLocalizer(default_site(step=ref_step), method, model)
+        ref_method = "cascade-device" if rings == "device" else "cascade"
+        lr = SparseLocalizer(default_site(step=ref_step), ref_method, model)
         fast_t, ref_t, gap, atoms = [], [], 0.0, []
         noise, support = lr.params.noise, lr.params.min_support
         for fb in fl:
@@ -191,7 +192,8 @@ def run(args: argparse.Namespace) -> int:
     r = out["reference"]
     print(
         f"reference at {r['step_m']} m ({r['points']} points, {r['restricted_points']} after "
-        f"min_support; cascade only, {r['frames']} frame(s), CPU): OSQP {r['osqp_cpu_ms']:.0f} ms, "
+        f"min_support; cascade{' (device blocks)' if rings == 'device' else ''}, "
+        f"{r['frames']} frame(s), CPU): OSQP {r['osqp_cpu_ms']:.0f} ms, "
         f"fast {r['fast_cpu_ms']:.2f} ms, ratio {r['ratio']:.0f}×, "
         f"max |Δx| {r['max_abs_x_diff']:.1e}"
     )
@@ -201,9 +203,11 @@ def run(args: argparse.Namespace) -> int:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--method",
-        choices=("cascade", "cascade-device"),
+        choices=("cascade", "cascade-device", "rgbw-complete"),
         default="cascade",
-        help="cascade: the paper's summed W; cascade-device: per-device ring blocks",
+        help="cascade: the paper's summed W; cascade-device: per-device ring blocks; "
+        "rgbw-complete: RGB first, then one unit per unresolved device (its OSQP ratio is "
+        "measured on the summed cascade, whose QPs it does not solve)",
     )
     p.add_argument("--frames", type=int, default=10, help="frames timed per configuration")
     p.add_argument("--people", type=int, nargs="+", default=[2, 6, 12, 20, 30])

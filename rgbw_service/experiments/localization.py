@@ -4,6 +4,12 @@ Every run simulates (or reuses, in ``--workdir``) one calibration walk and fits 
 on it, then simulates crowd sessions with *other* seeds and scores every method on them at the
 paper's 1 m threshold, micro-averaged over the seeds. ``--stride k`` scores every k-th frame
 (the radio pipeline still sees every frame, so its temporal state is that of a live run).
+
+Table 1 also reports recall and precision at 0.5 m, and a ``chance`` row that is not a method
+but a measurement of the metric: as many points as there are people (the true count), drawn
+uniformly over the crowd's extent (the truth's bounding box grown by 0.5 m) in every frame.
+At about 1 person/m² a point within 1 m of *someone* is likely, so a method must beat this row
+to show that it locates people rather than the crowd.
 """
 
 from __future__ import annotations
@@ -34,10 +40,14 @@ PAPER_TABLE1: dict[str, tuple[float, float]] = {
     "rgbw-asp": (43.4, 26.6),
     "cascade": (69.5, 72.7),
     "cascade-device": (69.5, 72.7),
+    "rgbw-complete": (69.5, 72.7),
 }
 """Table 1 of the paper: method → (recall %, precision %). ``cascade`` is Algorithm 1 on the
-summed ring image, as in the paper; ``cascade-device`` (one ring block per device, beyond the
-paper) is shown against the same paper row."""
+summed ring image, as in the paper; ``cascade-device`` (one ring block per device) and
+``rgbw-complete`` (RGB first, then one unit per unresolved device), both beyond the paper,
+are shown against the same paper row."""
+CHANCE = "chance"
+"""The diagnostic row of Table 1 (module text): not a method, it is given the true count."""
 PAPER_TABLE2: dict[float, tuple[float, float]] = {
     1.0: (82.0, 98.1),
     0.8: (78.0, 98.0),
@@ -47,7 +57,18 @@ PAPER_TABLE2: dict[float, tuple[float, float]] = {
     0.0: (74.0, 96.0),
 }
 TABLE1_METHODS = tuple(PAPER_TABLE1)
-FIG7_METHODS = ("o-lasso", "scoop", "asp", "ring-only", "rgbw-asp", "cascade", "cascade-device")
+FIG7_METHODS = (
+    "o-lasso",
+    "scoop",
+    "asp",
+    "ring-only",
+    "rgbw-asp",
+    "cascade",
+    "cascade-device",
+    "rgbw-complete",
+)
+HALF_M = 0.5
+"""The second, stricter threshold of Table 1, metres."""
 
 
 def add_common(p: argparse.ArgumentParser, *, people: int = 12) -> None:
@@ -101,9 +122,10 @@ def crowd(args: argparse.Namespace, workdir: Path, seed: int, **kw: Any) -> Reco
 
 def score(
     recording: Recording, localizer: Localizer, stride: int, progress: Progress | None = None
-) -> tuple[int, int, int]:
-    """(true positives, detections, people) over every ``stride``-th frame, 1 m threshold."""
-    tp = nd = nt = 0
+) -> tuple[int, int, int, int]:
+    """(true positives at 1 m, detections, people, true positives at 0.5 m) over every
+    ``stride``-th frame."""
+    tp = nd = nt = tp_half = 0
     for k, (fb, tf) in enumerate(paired_truth(iter_frames(recording), recording)):
         if k % stride:
             if isinstance(localizer, SparseLocalizer):
@@ -112,11 +134,36 @@ def score(
             else:
                 localizer.localize(fb)
             continue
-        m = match_frame(localizer.localize(fb), tf.xy)
+        det = localizer.localize(fb)
+        m = match_frame(det, tf.xy)
         tp, nd, nt = tp + m.tp, nd + m.n_detections, nt + m.n_truth
+        tp_half += match_frame(det, tf.xy, HALF_M).tp
         if progress is not None:
             progress.update(1)
-    return tp, nd, nt
+    return tp, nd, nt, tp_half
+
+
+def score_chance(
+    recording: Recording, stride: int, seed: int, progress: Progress | None = None
+) -> tuple[int, int, int, int]:
+    """:func:`score` of the ``chance`` row (module text): N = the true count, uniform points."""
+    rng = np.random.default_rng(seed)
+    tp = nd = nt = tp_half = 0
+    for k, tf in enumerate(recording.truth_frames()):
+        if k % stride:
+            continue
+        truth = np.asarray(tf.xy, dtype=float).reshape(-1, 2)
+        if len(truth):
+            lo, hi = truth.min(axis=0) - HALF_M, truth.max(axis=0) + HALF_M
+            det = rng.uniform(lo, hi, size=truth.shape)
+        else:
+            det = np.zeros((0, 2))
+        m = match_frame(det, truth)
+        tp, nd, nt = tp + m.tp, nd + m.n_detections, nt + m.n_truth
+        tp_half += match_frame(det, truth, HALF_M).tp
+        if progress is not None:
+            progress.update(1)
+    return tp, nd, nt, tp_half
 
 
 def evaluate_methods(
@@ -128,17 +175,22 @@ def evaluate_methods(
     out: dict[str, dict[str, float]] = {}
     with Progress(frames * len(methods), label) as prog:
         for name in methods:
-            if name not in reg:
+            if name not in reg and name != CHANCE:
                 continue
-            tot = np.zeros(3, dtype=np.int64)
-            for rec in recs:
+            tot = np.zeros(4, dtype=np.int64)
+            for i, rec in enumerate(recs):
+                if name == CHANCE:
+                    tot += np.array(score_chance(rec, stride, seed=i, progress=prog))
+                    continue
                 loc = reg[name].factory(rec.site, model if reg[name].needs_model else None)
                 tot += np.array(score(rec, loc, stride, prog))
-            tp, nd, nt = (int(v) for v in tot)
+            tp, nd, nt, tp_half = (int(v) for v in tot)
             out[name] = {
                 "recall": 100.0 * tp / max(nt, 1),
                 "precision": 100.0 * tp / max(nd, 1),
-                "family": reg[name].family,  # type: ignore[dict-item]
+                "recall_0.5m": 100.0 * tp_half / max(nt, 1),
+                "precision_0.5m": 100.0 * tp_half / max(nd, 1),
+                "family": "diagnostic" if name == CHANCE else reg[name].family,  # type: ignore[dict-item]
             }
     return out
 
@@ -160,7 +212,7 @@ def run_table1(args: argparse.Namespace) -> int:
     try:
         model = calibration_model(args, wd)
         recs = [crowd(args, wd, s) for s in args.seeds]
-        res = evaluate_methods(recs, model, TABLE1_METHODS, args.stride, "table1")
+        res = evaluate_methods(recs, model, (*TABLE1_METHODS, CHANCE), args.stride, "table1")
     finally:
         if tmp is not None:
             tmp.cleanup()
@@ -168,23 +220,24 @@ def run_table1(args: argparse.Namespace) -> int:
         {
             "method": k,
             **v,
-            "paper_recall": PAPER_TABLE1[k][0],
-            "paper_precision": PAPER_TABLE1[k][1],
+            "paper_recall": PAPER_TABLE1.get(k, (float("nan"),) * 2)[0],
+            "paper_precision": PAPER_TABLE1.get(k, (float("nan"),) * 2)[1],
         }
         for k, v in res.items()
     ]
     if args.json:
         print(json.dumps({"config": _cfg(args), "rows": rows}, indent=2))
         return 0
-    print(f"Table 1 — {args.people} people, seeds {args.seeds}, {args.seconds:g} s, 1 m threshold")
+    print(f"Table 1 — {args.people} people, seeds {args.seeds}, {args.seconds:g} s")
     print(
-        f"{'family':9s} {'method':15s} {'recall':>7s} {'prec.':>7s}   "
-        f"{'paper R':>7s} {'paper P':>7s}"
+        f"{'family':10s} {'method':15s} {'R 1 m':>7s} {'P 1 m':>7s}   "
+        f"{'paper R':>7s} {'paper P':>7s}   {'R 0.5 m':>7s} {'P 0.5 m':>7s}"
     )
     for r in rows:
         print(
-            f"{r['family']:9s} {r['method']:15s} {r['recall']:6.1f}% {r['precision']:6.1f}%   "
-            f"{r['paper_recall']:6.1f}% {r['paper_precision']:6.1f}%"
+            f"{r['family']:10s} {r['method']:15s} {r['recall']:6.1f}% {r['precision']:6.1f}%   "
+            f"{r['paper_recall']:6.1f}% {r['paper_precision']:6.1f}%   "
+            f"{r['recall_0.5m']:6.1f}% {r['precision_0.5m']:6.1f}%"
         )
     return 0
 
@@ -196,28 +249,35 @@ def run_table2(args: argparse.Namespace) -> int:
         model = calibration_model(args, wd)
         for frac in args.fractions:
             recs = [crowd(args, wd, s, w_fraction=frac) for s in args.seeds]
-            res = evaluate_methods(recs, model, ("cascade",), args.stride, f"table2 {frac:.0%}")
-            paper = PAPER_TABLE2.get(round(frac, 1), (float("nan"), float("nan")))
-            rows.append(
-                {
-                    "w_fraction": frac,
-                    **res["cascade"],
-                    "paper_recall": paper[0],
-                    "paper_precision": paper[1],
-                }
+            res = evaluate_methods(
+                recs, model, tuple(args.methods), args.stride, f"table2 {frac:.0%}"
             )
+            paper = PAPER_TABLE2.get(round(frac, 1), (float("nan"), float("nan")))
+            for name in args.methods:
+                rows.append(
+                    {
+                        "w_fraction": frac,
+                        "method": name,
+                        **res[name],
+                        "paper_recall": paper[0],
+                        "paper_precision": paper[1],
+                    }
+                )
     finally:
         if tmp is not None:
             tmp.cleanup()
     if args.json:
         print(json.dumps({"config": _cfg(args), "rows": rows}, indent=2))
         return 0
-    print(f"Table 2 — cascade, {args.people} people, seeds {args.seeds}")
-    print(f"{'W-enabled':>9s} {'recall':>7s} {'prec.':>7s}   {'paper R':>7s} {'paper P':>7s}")
+    print(f"Table 2 — {args.people} people, seeds {args.seeds} (paper: its cascade)")
+    print(
+        f"{'W-enabled':>9s} {'method':15s} {'recall':>7s} {'prec.':>7s}   "
+        f"{'paper R':>7s} {'paper P':>7s}"
+    )
     for r in rows:
         print(
-            f"{r['w_fraction']:9.0%} {r['recall']:6.1f}% {r['precision']:6.1f}%   "
-            f"{r['paper_recall']:6.1f}% {r['paper_precision']:6.1f}%"
+            f"{r['w_fraction']:9.0%} {r['method']:15s} {r['recall']:6.1f}% "
+            f"{r['precision']:6.1f}%   {r['paper_recall']:6.1f}% {r['paper_precision']:6.1f}%"
         )
     return 0
 
@@ -284,6 +344,13 @@ def _cfg(args: argparse.Namespace) -> dict[str, Any]:
 def _add_table2(p: argparse.ArgumentParser) -> None:
     add_common(p)
     p.add_argument("--fractions", type=float, nargs="+", default=[1.0, 0.8, 0.6, 0.4, 0.2, 0.0])
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        choices=("cascade", "cascade-device", "rgbw-complete"),
+        default=["cascade", "rgbw-complete"],
+        help="RGB-W methods to sweep",
+    )
 
 
 def _add_fig7(p: argparse.ArgumentParser) -> None:

@@ -1,10 +1,11 @@
 """RGB first, then W: the cascade in the other order (``rgbw-complete``, beyond the paper).
 
-Why. On our simulator a device's rings place it no better than chance inside a dense crowd
-(``docs/localization.md``: N points drawn uniformly over the crowd score like ``ring-only``),
-while the foreground locates the people the camera sees to a few decimetres. Algorithm 1 spends
-its step 1 mass ‖x‖₁ = N on the RGB-W atoms first; with weak rings the constraint (λ < 0) spreads
-those N units thinly over the crowd and misplaces even the visible people. Here the precise
+Why. On our simulator a device's rings place it only a little better than chance inside a
+dense crowd (Table 1: ``ring-only`` against the ``chance`` row, N points drawn uniformly over
+the crowd), while the foreground locates the people the camera sees to a few decimetres.
+Algorithm 1 spends its step 1 mass ‖x‖₁ = N on the RGB-W atoms first; with weak rings the
+constraint (λ < 0) spreads those N units thinly over the crowd and misplaces even the visible
+people. Here the precise
 modality goes first and W only accounts for what it cannot see:
 
 1. **RGB**: re-weighted ℓ1 BPDN on the foreground atoms (``o-lasso``, [1]) and its detections
@@ -13,20 +14,32 @@ modality goes first and W only accounts for what it cannot see:
    (Hungarian, ``scipy.optimize.linear_sum_assignment``) maximising the ring-block fit
    ``γ²(⟨ring_{S_i}(v), W_i⟩ − ½‖ring_{S_i}(v)‖²)`` of the per-device dictionary (one ring block
    per device, ``docs/localization.md``, "Per-device blocks").
-3. **One unit per remaining device**: every device left over is a person the camera does not
-   resolve. Each gets exactly one unit of mass (x ∈ {0, 1}: one device, one person, the ℓ0 form
-   of step 1's ‖x‖₁ = N) at the point minimising ``f(x) = ½‖b − Ax‖² + ½τ‖x‖²`` over the
-   per-device atoms, with the visible units fixed. With ``c = Aᵀ(b − Ax)`` the change of f when
-   unit atom j is added is ``−c_j + ½G_jj`` (G = AᵀA + τI), so units are placed greedily
-   (largest ``c_j − ½G_jj`` over all free devices first), then moved one at a time to their best
-   point (``sweeps`` rounds of exact coordinate descent on the discrete problem: f never rises).
-   Hidden people stand behind others, so a unit's point must have a rectangle at least
-   ``hidden_support`` foreground, and no two units (visible or not) closer than ``exclusion``.
-4. **Confidence**: a unit is kept if its relative gain ``(c_j + ½G_jj) / G_jj`` at the final x
-   (the share of its own atom energy that removing it would cost; 1: it explains its atom
-   exactly, ½: break-even) is at least ``min_gain``.
+3. **The remaining devices**: every device left over is a person the camera does not resolve
+   (hidden, or merged with a neighbour into one blob).
 
-The detections are the visible ones and the kept units' points. They are returned as such,
+   a. A device with a W-only position wᵢ (the centre of mass of its ring intersection, paper
+      footnote 1; ``obs.device_xy``) is found there. Measured on the development scenes, this
+      beats placing a dictionary unit for it (3b): 87.7 / 87.3 against 77.3 / 81.2 recall /
+      precision at 1 m, 58.2 / 58.0 against 54.1 / 56.8 at 0.5 m. The unit fit of 3b is pulled
+      towards foreground the o-lasso detections leave unexplained; wᵢ uses the rings alone.
+      With ``w_merge`` > 0 a wᵢ that close to a visible detection (or to an earlier wᵢ) is taken
+      for the same person and dropped: on the same scenes 0.4 m gives 79.4 / 91.4, so the
+      default keeps them (a hidden person often stands right behind a visible one).
+   b. A device without wᵢ (fewer than two clean rings), or every remaining device with
+      ``unit_at="fit"``, gets exactly one unit of mass (x ∈ {0, 1}: one device, one person, the
+      ℓ0 form of step 1's ‖x‖₁ = N) at the point minimising ``f(x) = ½‖b − Ax‖² + ½τ‖x‖²``
+      over the per-device atoms, with the other units fixed. With ``c = Aᵀ(b − Ax)`` the change
+      of f when unit atom j is added is ``−c_j + ½G_jj`` (G = AᵀA + τI), so units are placed
+      greedily (largest ``c_j − ½G_jj`` over all free devices first), then moved one at a time
+      to their best point (``sweeps`` rounds of exact coordinate descent on the discrete
+      problem: f never rises). Hidden people stand behind others, so a unit's point must have
+      a rectangle at least ``hidden_support`` foreground, and no two units (visible or not)
+      closer than ``exclusion``.
+4. **Confidence** (3b units): a unit is kept if its relative gain ``(c_j + ½G_jj) / G_jj`` at
+   the final x (the share of its own atom energy that removing it would cost; 1: it explains
+   its atom exactly, ½: break-even) is at least ``min_gain``.
+
+The detections are the visible ones, the W units and the kept 3b units. They are returned as such,
 not re-extracted from an occupancy: a unit ``exclusion`` away from a visible person would
 merge with that person's spread o-lasso mass in :func:`extract_detections` (measured: −4
 points of recall on the development scenes).
@@ -35,6 +48,7 @@ points of recall on the development scenes).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -61,6 +75,8 @@ class CompletionResult:
     device_of_unit : ndarray of shape (n_u,), the device of each unit
     gain : ndarray of shape (n_u,), each unit's relative gain (step 4)
     kept : bool ndarray of shape (n_u,), gain ≥ ``min_gain``
+    w_units : ndarray of shape (n_w, 2), the W-only positions of the remaining devices (3a)
+    device_of_w_unit : ndarray of shape (n_w,), the device of each of them
     """
 
     detections: np.ndarray
@@ -71,6 +87,8 @@ class CompletionResult:
     device_of_unit: np.ndarray
     gain: np.ndarray
     kept: np.ndarray
+    w_units: np.ndarray
+    device_of_w_unit: np.ndarray
 
 
 def gram_diagonal(problem: DictionaryProblem) -> np.ndarray:
@@ -162,6 +180,8 @@ def rgbw_complete(
     sweeps: int = 2,
     threshold: float = 0.5,
     radius: float = 0.4,
+    unit_at: Literal["w", "fit"] = "w",
+    w_merge: float = 0.0,
 ) -> CompletionResult:
     """Steps 1–4 of the module text on one frame.
 
@@ -176,11 +196,18 @@ def rgbw_complete(
     min_gain : least relative gain of a kept unit (step 4)
     sweeps : coordinate-descent rounds over the hidden units
     threshold, radius : detection extraction of the RGB step (:func:`extract_detections`)
+    unit_at : ``"w"``: a remaining device with a W-only position (``obs.device_xy``) is found
+        there (3a), the others get a dictionary unit (3b); ``"fit"``: every remaining device
+        gets a dictionary unit
+    w_merge : a W unit closer than this to a visible detection or an earlier W unit is the
+        same person and dropped, metres (0: never)
 
     Returns
     -------
     CompletionResult
     """
+    if unit_at not in ("w", "fit"):
+        raise ValueError(f"unit_at: expected 'w' or 'fit', got {unit_at!r}")
     F = obs.F.astype(np.float64)
     full = dictionary.n_points
     keep = dictionary.supported(F, min_support) if min_support > 0 else np.arange(full)
@@ -198,7 +225,7 @@ def rgbw_complete(
     if K == 0 or m == 0 or sub.rings is None or len(obs.device_images) != K:
         z = np.zeros(0, dtype=np.int64)
         return CompletionResult(
-            visible, occ, visible, dev_v, empty, z, np.zeros(0), np.zeros(0, dtype=bool)
+            visible, occ, visible, dev_v, empty, z, np.zeros(0), np.zeros(0, dtype=bool), empty, z
         )
     problem = sub.problem(F, obs.W, obs.kinds, device_images=obs.device_images)
     share = sub.foreground.correlate(F) / np.maximum(sub.foreground.area, 1)
@@ -218,9 +245,29 @@ def rgbw_complete(
             dev_v[q] = s
     unmatched = visible[dev_v < 0]
     free = [s for s in range(K) if u.atom[s] < 0]
+    # step 3a: a remaining device with a W-only position is found there
+    w_xy: list[tuple[float, float]] = []
+    w_dev: list[int] = []
+    if unit_at == "w" and len(obs.device_xy) == K:
+        for s in free:
+            q = obs.device_xy[s]
+            if q is None:
+                continue
+            near = [*visible.reshape(-1, 2).tolist(), *w_xy]
+            if w_merge > 0 and near and np.min(np.hypot(*(np.array(near) - q).T)) < w_merge:
+                continue  # the same person twice
+            w_xy.append(q)
+            w_dev.append(s)
+        free = [s for s in free if s not in set(w_dev) and obs.device_xy[s] is None]
     fixed = [s for s in range(K) if u.atom[s] >= 0]
-    fixed_xy = np.vstack([xy[u.atom[fixed] % m].reshape(-1, 2), unmatched.reshape(-1, 2)])
-    # step 3: greedy placement, then coordinate descent
+    fixed_xy = np.vstack(
+        [
+            xy[u.atom[fixed] % m].reshape(-1, 2),
+            unmatched.reshape(-1, 2),
+            np.array(w_xy, dtype=np.float64).reshape(-1, 2),
+        ]
+    )
+    # step 3b: the others get a dictionary unit, placed greedily, then by coordinate descent
     todo = list(free)
     while todo:
         cand = [(u.best(s, _others_xy(u, s, fixed_xy), exclusion), s) for s in todo]
@@ -246,8 +293,12 @@ def rgbw_complete(
     pts = u.atom[placed] % m
     kept = gains >= min_gain
     np.add.at(occ, keep[pts[kept]], 1.0)
+    wu = np.array(w_xy, dtype=np.float64).reshape(-1, 2)
+    if len(wu):  # a W unit adds its one unit of occupancy at the nearest candidate point
+        near_pt = np.argmin(np.hypot(*(xy[:, None, :] - wu[None, :, :]).transpose(2, 0, 1)), 0)
+        np.add.at(occ, keep[near_pt], 1.0)
     return CompletionResult(
-        detections=np.vstack([visible.reshape(-1, 2), xy[pts[kept]].reshape(-1, 2)]),
+        detections=np.vstack([visible.reshape(-1, 2), wu, xy[pts[kept]].reshape(-1, 2)]),
         occupancy=occ,
         visible=visible,
         device_of_visible=dev_v,
@@ -255,4 +306,6 @@ def rgbw_complete(
         device_of_unit=np.asarray(placed, dtype=np.int64),
         gain=gains,
         kept=kept,
+        w_units=wu,
+        device_of_w_unit=np.asarray(w_dev, dtype=np.int64),
     )

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -49,6 +50,8 @@ class Params:
     complete_hidden_support: float = 0.5
     complete_min_gain: float = 0.25
     complete_exclusion: float = 0.4
+    complete_unit_at: Literal["w", "fit"] = "w"
+    complete_w_merge: float = 0.0
 
 
 def _cascade(d: Dictionary, o: Observation, p: Params) -> np.ndarray:
@@ -70,6 +73,8 @@ def _complete(d: Dictionary, o: Observation, p: Params) -> CompletionResult:
         min_gain=p.complete_min_gain,
         threshold=p.threshold,
         radius=p.radius,
+        unit_at=p.complete_unit_at,
+        w_merge=p.complete_w_merge,
     )
 
 
@@ -154,8 +159,9 @@ class SparseLocalizer:
         if silent:
             self.counters["device-frame: no clean antenna (left to step 3)"] += silent
         imgs = [d.image for d in fw.devices]
+        pos = [d.position for d in fw.devices]
         return make_observation(
-            self.dictionary, frame.mask, fw.image, ants, len(frame.devices), imgs
+            self.dictionary, frame.mask, fw.image, ants, len(frame.devices), imgs, pos
         )
 
     def occupancy(self, frame: FrameBundle) -> np.ndarray:

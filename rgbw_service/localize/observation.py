@@ -11,7 +11,9 @@ devices with at least one clean ring (``n_w``), and leave the others to the fore
 (step 3), like people without a phone. ``n_heard`` keeps the paper's count.
 
 Per-device images. Besides the summed W, the observation may carry every device's own ring image
-(``device_images``, same order as ``kinds``) for the per-device ring blocks of the cascade.
+(``device_images``, same order as ``kinds``) for the per-device ring blocks of the cascade, and
+its W-only position (``device_xy``: the centre of mass of its ring intersection, paper
+footnote 1) for ``rgbw-complete``.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ class Observation:
     n_heard : number of device ids heard in the window
     device_images : the ring image of each device of ``kinds`` (same order), each a float ndarray
         of shape (ny, nx); empty when only the summed W is known
+    device_xy : the W-only position (x, y) in metres of each device of ``kinds`` (same order),
+        None where it has fewer than two rings; empty when not known
     """
 
     F: np.ndarray
@@ -44,6 +48,7 @@ class Observation:
     kinds: tuple[int, ...]
     n_heard: int
     device_images: tuple[np.ndarray, ...] = ()
+    device_xy: tuple[tuple[float, float] | None, ...] = ()
 
     @property
     def n_w(self) -> int:
@@ -63,6 +68,7 @@ def make_observation(
     device_antennas: Sequence[Sequence[str]] = (),
     n_heard: int | None = None,
     device_images: Sequence[np.ndarray] | None = None,
+    device_positions: Sequence[tuple[float, float] | None] | None = None,
 ) -> Observation:
     """Validate a frame's inputs against the dictionary and build its :class:`Observation`.
 
@@ -75,6 +81,8 @@ def make_observation(
     n_heard : devices heard (default ``len(device_antennas)``)
     device_images : the ring image of each device of ``device_antennas`` (same order), each of
         shape (ny, nx); enables the per-device ring blocks of the cascade
+    device_positions : the W-only position of each device of ``device_antennas`` (same order),
+        metres, or None for a device without one
 
     Raises
     ------
@@ -125,5 +133,23 @@ def make_observation(
                 raise InputError("device_images: expected finite, nonnegative ring counts")
             imgs.append(Di)
         per_dev = tuple(imgs)
+    xy: tuple[tuple[float, float] | None, ...] = ()
+    if device_positions is not None:
+        if len(device_positions) != len(device_antennas):
+            raise InputError(
+                "device_positions: expected one position (or None) per device_antennas entry, "
+                f"got {len(device_positions)} for {len(device_antennas)}"
+            )
+        kept: list[tuple[float, float] | None] = []
+        for a, pos in zip(device_antennas, device_positions, strict=True):
+            if len(a) == 0:
+                continue
+            if pos is not None:
+                q = (float(pos[0]), float(pos[1]))
+                if not (np.isfinite(q[0]) and np.isfinite(q[1])):
+                    raise InputError(f"device_positions: expected finite metres, got {pos!r}")
+                pos = q
+            kept.append(pos)
+        xy = tuple(kept)
     heard = len(device_antennas) if n_heard is None else int(n_heard)
-    return Observation(F=F, W=Wf, kinds=kinds, n_heard=heard, device_images=per_dev)
+    return Observation(F=F, W=Wf, kinds=kinds, n_heard=heard, device_images=per_dev, device_xy=xy)
