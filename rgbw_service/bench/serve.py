@@ -54,6 +54,28 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def thread_cpu(pid: int) -> dict[str, float]:
+    """CPU seconds used so far by the threads of a process, summed by thread name (``comm``:
+    Zenoh's runtimes name theirs, e.g. ``rx-0``, ``net-0``; Python's threads are all named after
+    the interpreter here, main thread included); empty if the process is gone."""
+    out: dict[str, float] = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    try:
+        tasks = list(Path(f"/proc/{pid}/task").iterdir())
+    except OSError:
+        return out
+    for task in tasks:
+        try:
+            stat = (task / "stat").read_text()
+        except OSError:
+            continue
+        head, tail = stat.rsplit(")", 1)
+        name = head.split("(", 1)[1]
+        f = tail.split()
+        out[name] = out.get(name, 0.0) + (int(f[11]) + int(f[12])) / tick
+    return out
+
+
 def _rgbw(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "rgbw_service.cli.main", *args], check=True)
 
@@ -256,6 +278,7 @@ def run_latency(
     sent: dict[int, int] = {}
     bare: list[float] = []
     served: list[float] = []
+    served_t: list[int] = []  # the capture time of each entry of ``served``
     lock = threading.Lock()
     site0 = sites[0][1]
     cam = rec.site.cameras[0].id
@@ -281,6 +304,7 @@ def run_latency(
                 with lock:
                     if t in sent:
                         served.append((now - sent[t]) / 1e6)
+                        served_t.append(t)
 
             subs = [
                 con.declare_subscriber(keys.fg(site0, cam), on_fg),
@@ -320,6 +344,7 @@ def run_latency(
 
             mem_start = [rss_mb(d.pid) for d in daemons]
             cpu_start = [cpu_seconds(d.pid) for d in daemons]
+            threads_start = thread_cpu(daemons[0].pid)
             base = _retimed(base, time.time_ns() // 1_000_000 + 100)
             start = time.monotonic() + 0.1
             own_cpu0, wall0 = time.process_time(), time.monotonic()
@@ -347,6 +372,7 @@ def run_latency(
             wall = time.monotonic() - wall0
             own_cpu = time.process_time() - own_cpu0
             cpu_end = [cpu_seconds(d.pid) for d in daemons]
+            threads_end = thread_cpu(daemons[0].pid)
             time.sleep(1.0)
             mem_end = [rss_mb(d.pid) for d in daemons]
             for k, (_, name, _m) in enumerate(sites):
@@ -363,6 +389,7 @@ def run_latency(
         for d in daemons:
             d.wait(timeout=20)
     first = statuses[0] if statuses else {}
+    t_first = base[0][0] if base else 0
     used = [c1 - c0 for c0, c1 in zip(cpu_start, cpu_end, strict=True)]
     return {
         "cameras": cameras,
@@ -370,6 +397,11 @@ def run_latency(
         "rss_sent": n_rss,
         "bare_ms": _percentiles(bare),
         "served_ms": _percentiles(served),
+        # (s since the first record, ms) per occupancy received: where the slow frames are
+        "served_trace": [
+            (round((t - t_first) / 1000.0, 3), round(ms, 2))
+            for t, ms in zip(served_t, served, strict=True)
+        ],
         "serve_counters": first.get("counters", {}),
         "rss_delay_ms": first.get("rss_delay_ms"),
         "per_camera": [
@@ -391,6 +423,13 @@ def run_latency(
             "daemons": [u / wall for u in used],
             "daemons_total": sum(used) / wall,
             "bench": own_cpu / wall,
+            # camera 0's daemon by thread name (cores): the engine's and ingest's Python
+            # threads against Zenoh's runtimes
+            "daemon0_threads": {
+                name: round((threads_end.get(name, 0.0) - c0) / wall, 3)
+                for name, c0 in sorted(threads_start.items())
+                if threads_end.get(name, 0.0) - c0 > 0
+            },
         },
         "load_average": {"start": load_start[0], "end": os.getloadavg()[0]},
         "serve_mem_mb": {"start": mem_start[0], "end": mem_end[0]},
@@ -479,6 +518,8 @@ def run(args: argparse.Namespace) -> int:
         f"(source + consumer) {cpu['bench']:.2f} cores; load average {load['start']:.1f} → "
         f"{load['end']:.1f} on {res['machine']['cores']} cores (other jobs included)"
     )
+    threads = ", ".join(f"{name} {c:.2f}" for name, c in cpu["daemon0_threads"].items())
+    print(f"camera 0's daemon by thread, cores: {threads} (Python's threads are all 'python*')")
     if len(res["mem_trace_mb"]) > 2:
         trace = ", ".join(f"{t:.0f}s {m:.0f}" for t, m in res["mem_trace_mb"])
         print(f"memory of camera 0's daemon, MiB: {trace}")

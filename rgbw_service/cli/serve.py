@@ -19,7 +19,7 @@ import zenoh
 
 from rgbw_service.errors import RgbwError
 from rgbw_service.methods import registry
-from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper
+from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper, warm_up
 from rgbw_service.serve.node import ServeNode
 from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.serve.service import Service
@@ -75,6 +75,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "at most --wait-ms)",
     )
     p.add_argument("--id", dest="ident", default=None, help="daemon id (default: host-pid)")
+    p.add_argument(
+        "--no-warm-up",
+        dest="warm_up",
+        action="store_false",
+        help="do not run a throwaway engine on synthetic frames before announcing the daemon "
+        "(the first real frames then pay for loading the compiled kernels)",
+    )
     add_zenoh_arguments(p)
 
 
@@ -91,6 +98,13 @@ def build_service(args: argparse.Namespace, publisher: Any) -> Service:
     registry.get(args.method)  # an unknown method is refused before anything starts
     identity = None if args.identity == "none" else args.identity
     engine = build_engine(site, method=args.method, model=args.model, identity=identity)
+    if getattr(args, "warm_up", True):
+        spent = warm_up(
+            lambda: build_engine(site, method=args.method, model=args.model, identity=identity),
+            site,
+            camera=args.camera,
+        )
+        log.info("warm-up on synthetic frames: %.2f s", spent)
     selfcal = None
     if args.self_calibration and isinstance(engine, TrackingEngine):
         state = args.state_dir or Path(tempfile.mkdtemp(prefix="rgbw-serve-"))

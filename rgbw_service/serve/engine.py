@@ -7,10 +7,12 @@
 
 from __future__ import annotations
 
+import inspect
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -18,6 +20,9 @@ from rgbw_service.methods.base import Localizer
 from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import FrameBundle
 from rgbw_service.wire.codec import PersonOut
+
+if TYPE_CHECKING:
+    from rgbw_service.radio.pipeline import WPipeline
 
 
 class LocalizerEngine:
@@ -134,13 +139,53 @@ class TrackingEngine:
         ]
 
 
+_W_SETTINGS = (
+    "correction",
+    "noise_detection",
+    "temporal",
+    "window_ms",
+    "aggregate",
+    "levels",
+    "fallback",
+    "threshold",
+)
+"""The keyword settings of ``WPipeline``, kept under the same names as attributes."""
+
+
+def _own_full_w(localizer: Localizer) -> WPipeline | None:
+    """The full ring pipeline a sparse RGB-W localizer (``cascade``, ``rgbw-asp``, ...: a
+    :class:`~rgbw_service.localize.localizer.SparseLocalizer`) runs itself, when it is the
+    identity pipeline's, ``WPipeline(site, model)`` with the default settings; else None."""
+    from rgbw_service.localize.localizer import SparseLocalizer
+    from rgbw_service.radio.pipeline import WPipeline
+
+    if not isinstance(localizer, SparseLocalizer):
+        return None
+    own = localizer.pipeline
+    if type(own) is not WPipeline:
+        return None
+    sig = inspect.signature(WPipeline.__init__).parameters
+    if any(getattr(own, name) != sig[name].default for name in _W_SETTINGS):
+        return None
+    return own
+
+
 def _sharing_w(localizer: Localizer, w: SharedW) -> Localizer:
-    """``localizer`` reading its W from ``w`` when it can (a W-only localizer of the full ring
-    pipeline: ``shares_w()`` and ``with_w_source(w)``), else ``localizer`` itself."""
+    """``localizer`` reading its W from ``w`` when it can, else ``localizer`` itself:
+
+    - a W-only localizer of the full ring pipeline (``ring-only``: ``shares_w()`` and
+      ``with_w_source(w)``) is rebuilt on ``w``;
+    - a sparse RGB-W localizer whose own pipeline is the full ring pipeline
+      (:func:`_own_full_w`) reads ``w`` instead; ``w`` then wraps that very pipeline (or the
+      one offered with it on a model swap), so each frame's W is computed once, not twice,
+      with the same bits (tested).
+    """
     shares = getattr(localizer, "shares_w", None)
     if callable(shares) and shares():
         shared: Localizer = localizer.with_w_source(w)  # type: ignore[attr-defined]
         return shared
+    if _own_full_w(localizer) is not None:
+        localizer.pipeline = cast("WPipeline", w)  # type: ignore[attr-defined]
     return localizer
 
 
@@ -154,8 +199,9 @@ def build_engine(
     """The engine ``rgbw-serve`` runs: the localization ``method`` and, when a radio model is
     given and ``identity`` is not None, tracking and device identity on top.
 
-    A W-only localizer of the full ring pipeline (``ring-only``) and the identity pipeline read
-    one :class:`SharedW`: each frame's W is computed once."""
+    The localizer (``ring-only``, or a sparse RGB-W method such as ``cascade``) and the identity
+    pipeline read one :class:`SharedW` when they run the same ring pipeline: each frame's W is
+    then computed once."""
     from rgbw_service.methods import registry
     from rgbw_service.radio.model import load_model
     from rgbw_service.radio.pipeline import WPipeline
@@ -163,7 +209,8 @@ def build_engine(
     localizer = registry.build(method, site, model)
     if identity is None or model is None:
         return LocalizerEngine(localizer)
-    shared = SharedW(WPipeline(site, load_model(model, site)))
+    own = _own_full_w(localizer)  # a sparse localizer's own pipeline: no second one to build
+    shared = SharedW(own if own is not None else WPipeline(site, load_model(model, site)))
     return TrackingEngine(site, _sharing_w(localizer, shared), shared, method=identity)
 
 
@@ -186,7 +233,54 @@ def model_swapper(
         directory.mkdir(parents=True, exist_ok=True)
         path = directory / f"selfcal-{count[0]}.rgbw"
         model.save(path)
-        localizer = _sharing_w(registry.build(method, site, path), engine.w)
-        engine.offer(localizer, WPipeline(site, model))
+        localizer = registry.build(method, site, path)
+        own = _own_full_w(localizer)
+        pipeline = own if own is not None else WPipeline(site, model)
+        engine.offer(_sharing_w(localizer, engine.w), pipeline)
 
     return on_model
+
+
+def warm_up(
+    make_engine: Callable[[], LocalizerEngine | TrackingEngine],
+    site: Site,
+    *,
+    camera: str | None = None,
+    frames: int = 8,
+) -> float:
+    """Run a throwaway engine from ``make_engine`` (built like the daemon's) on a few
+    synthetic frames — person-sized blobs (a few, then a crowd), seen with and without
+    devices heard by every antenna — so that the daemon's first real frames do not pay for what is
+    loaded on first use (numba's cached kernels, first calls into scipy); returns the seconds
+    spent.
+
+    The daemon's own engine is not touched: its tracks, W state and counters start clean."""
+    from rgbw_service.wire.codec import RssSample
+
+    start = time.perf_counter()
+    engine = make_engine()
+    cam = site.camera(camera)
+    h, w = cam.height, cam.width
+    rng = np.random.default_rng(0)
+    masks = []
+    for n_blobs in (4, 12):  # a few people, then a crowd (the solvers' other branches)
+        mask = np.zeros((h, w), dtype=bool)
+        for _ in range(n_blobs):
+            bh, bw = int(rng.integers(h // 6, h // 3)), int(rng.integers(w // 24, w // 10))
+            y, x = int(rng.integers(h // 3, h - bh)), int(rng.integers(0, w - bw))
+            mask[y : y + bh, x : x + bw] = True
+        masks.append(mask)
+    t0 = 1_000_000  # 1970: far from any live time
+    for k in range(frames):
+        t = t0 + 67 * k
+        heard = 3 if k % 2 == 0 else 0  # with devices (all steps), then the camera alone
+        rss = tuple(
+            RssSample(
+                t=t - 20 * j,
+                device=f"warm-up-{j}",
+                rss={a: -70.0 - 3 * j for a in site.antenna_ids},
+            )
+            for j in range(heard)
+        )
+        engine.process(FrameBundle(t, cam.id, masks[(k // 2) % 2], rss))
+    return time.perf_counter() - start
