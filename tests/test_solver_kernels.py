@@ -13,7 +13,13 @@ from rgbw_service.localize.rings import FixedWidthBounds, RingTables
 from rgbw_service.localize.solvers import homotopy
 from rgbw_service.localize.solvers.active_set import sum_constrained
 from rgbw_service.localize.solvers.homotopy import positive_homotopy
-from rgbw_service.localize.solvers.problem import DenseProblem, SubsetProblem, objective
+from rgbw_service.localize.solvers.kernels import gram_block_any, gram_dot_any, kernel_data
+from rgbw_service.localize.solvers.problem import (
+    DenseProblem,
+    ScaledProblem,
+    SubsetProblem,
+    objective,
+)
 from rgbw_service.localize.solvers.reference import reference_lasso_sum
 from rgbw_service.site.default import default_site
 from rgbw_service.site.grid import GroundGrid
@@ -163,3 +169,28 @@ def test_compiled_path_on_the_dictionary(site_dict: Dictionary, rel_eps: float) 
     np.testing.assert_array_equal(a[0], b[0])
     np.testing.assert_allclose(a[1], b[1], atol=1e-9)
     assert a[2:5] == pytest.approx(b[2:5], rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("rel_eps", [0.3, 0.6])
+def test_compiled_path_on_a_scaled_dictionary(site_dict: Dictionary, rel_eps: float) -> None:
+    """o-lasso's re-weighted rounds: A·diag(s) through the tables equals the numpy loop."""
+    F, _ = _frame(site_dict, 4)
+    base = site_dict.problem(F, None, (0,))
+    rng = np.random.default_rng(3)
+    prob = ScaledProblem(base, rng.uniform(0.1, 2.0, base.n_atoms))
+    G, t, sub = kernel_data(prob)  # type: ignore[misc]
+    assert G.size == 0 and t.scale.shape == (base.n_atoms,)
+    atoms = np.array([0, 7, 40, base.n_atoms - 1])
+    np.testing.assert_allclose(
+        gram_block_any(atoms, atoms, G, t, sub), prob.columns(atoms, atoms), rtol=1e-12
+    )
+    x = rng.uniform(0, 1, atoms.size)
+    want = prob.columns(atoms) @ x
+    got = gram_dot_any(atoms, x, G, t, sub, prob.n_atoms)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    rows = np.arange(prob.n_atoms)
+    kw = {"target_sum": None, "eps_sq": rel_eps**2 * prob.bb, "lam_min": 0.0, "max_iter": 1000}
+    a = homotopy._run(prob, rows, **kw)  # type: ignore[arg-type]
+    b = homotopy._run_numpy(prob, rows, **kw)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_allclose(a[1], b[1], atol=1e-9)

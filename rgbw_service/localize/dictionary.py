@@ -328,6 +328,7 @@ class DictionaryProblem:
                 hi_bin=np.ascontiguousarray(hi, dtype=i64),
                 memb=np.ascontiguousarray(self.M, dtype=np.float64),
                 g2=float(d.w_scale) if rings is not None and self.M.any() else 0.0,
+                scale=np.zeros(0),
             )
         return self._kt
 

@@ -33,7 +33,12 @@ from typing import Any, NamedTuple, TypeVar, cast
 import numba
 import numpy as np
 
-from rgbw_service.localize.solvers.problem import QuadProblem, SubsetProblem, dense_gram
+from rgbw_service.localize.solvers.problem import (
+    QuadProblem,
+    ScaledProblem,
+    SubsetProblem,
+    dense_gram,
+)
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -64,6 +69,7 @@ class GramTables(NamedTuple):
     hi_bin: np.ndarray
     memb: np.ndarray
     g2: float
+    scale: np.ndarray
 
 
 @jit
@@ -250,7 +256,11 @@ def grown2(a: np.ndarray, cap: int) -> np.ndarray:
 def gram_dot_any(
     S: np.ndarray, x: np.ndarray, G: np.ndarray, t: GramTables, sub: np.ndarray, n: int
 ) -> np.ndarray:
-    """``(AᵀA)[:, S] @ x`` over the n atoms: dense G, or the tables through ``sub``."""
+    """``(AᵀA)[:, S] @ x`` over the n atoms: dense G, or the tables through ``sub``.
+
+    With ``t.scale`` s (a column-scaled dictionary A·diag(s), indexed like the tables' atoms):
+    ``s ⊙ ((AᵀA)[:, S] (s_S ⊙ x))``.
+    """
     if G.shape[0] > 0:
         out = np.zeros(n)
         for i in range(S.shape[0]):
@@ -258,7 +268,11 @@ def gram_dot_any(
             for j in range(n):
                 out[j] += G[j, S[i]] * xi
         return out
-    full = gram_dot(sub[S], x, t)
+    aS = sub[S]
+    if t.scale.shape[0] > 0:
+        full = gram_dot(aS, x * t.scale[aS], t)
+        return np.asarray(full[sub] * t.scale[sub])
+    full = gram_dot(aS, x, t)
     return np.asarray(full[sub])
 
 
@@ -266,14 +280,22 @@ def gram_dot_any(
 def gram_block_any(
     rows: np.ndarray, cols: np.ndarray, G: np.ndarray, t: GramTables, sub: np.ndarray
 ) -> np.ndarray:
-    """``(AᵀA)[rows, cols]``: dense G, or the tables through ``sub``."""
+    """``(AᵀA)[rows, cols]``: dense G, or the tables through ``sub`` (times ``s_r s_c`` with
+    ``t.scale``)."""
     if G.shape[0] > 0:
         B = np.empty((rows.shape[0], cols.shape[0]))
         for r in range(rows.shape[0]):
             for c in range(cols.shape[0]):
                 B[r, c] = G[rows[r], cols[c]]
         return B
-    return gram_block(sub[rows], sub[cols], t)
+    ar, ac = sub[rows], sub[cols]
+    B = gram_block(ar, ac, t)
+    if t.scale.shape[0] > 0:
+        for r in range(ar.shape[0]):
+            sr = t.scale[ar[r]]
+            for c in range(ac.shape[0]):
+                B[r, c] *= sr * t.scale[ac[c]]
+    return B
 
 
 NO_TABLES = GramTables(
@@ -291,6 +313,7 @@ NO_TABLES = GramTables(
     hi_bin=np.zeros((0, 1), dtype=np.int64),
     memb=np.zeros((1, 0)),
     g2=0.0,
+    scale=np.zeros(0),
 )
 
 
@@ -299,16 +322,24 @@ def kernel_data(
 ) -> tuple[np.ndarray, GramTables, np.ndarray] | None:
     """(dense G, tables, atom map) of the compiled kernels for ``problem``.
 
-    A problem with ``kernel_tables()`` (the dictionary's) or a :class:`SubsetProblem` of one
-    uses the closed forms through the atom map (G empty); any other its dense Gram matrix, or
-    None if it has more than ``dense_limit`` atoms.
+    A problem with ``kernel_tables()`` (the dictionary's), a :class:`SubsetProblem` of one, or
+    a :class:`ScaledProblem` of either (o-lasso's re-weighted rounds) uses the closed forms
+    through the atom map (G empty; the scale in ``GramTables.scale``); any other its dense Gram
+    matrix, or None if it has more than ``dense_limit`` atoms.
     """
-    base: object = problem.base if isinstance(problem, SubsetProblem) else problem
+    inner = problem.base if isinstance(problem, ScaledProblem) else problem
+    base: object = inner.base if isinstance(inner, SubsetProblem) else inner
     tables = getattr(base, "kernel_tables", None)
     if tables is not None:
         n = problem.n_atoms
-        sub = problem.atoms if isinstance(problem, SubsetProblem) else np.arange(n)
-        return np.zeros((0, 0)), tables(), np.ascontiguousarray(sub, dtype=np.int64)
+        sub = inner.atoms if isinstance(inner, SubsetProblem) else np.arange(n)
+        sub = np.ascontiguousarray(sub, dtype=np.int64)
+        t: GramTables = tables()
+        if isinstance(problem, ScaledProblem):
+            full = np.ones(int(getattr(base, "n_atoms", n)))
+            full[sub] = problem.scale
+            t = t._replace(scale=full)
+        return np.zeros((0, 0)), t, sub
     if dense_limit is not None and problem.n_atoms > dense_limit:
         return None
     G = np.ascontiguousarray(dense_gram(problem), dtype=np.float64)

@@ -105,6 +105,39 @@ class DenseProblem:
         return cols if rows is None else cols[np.asarray(rows, dtype=np.int64)]
 
 
+class ScaledProblem:
+    """The problem of the dictionary ``A·diag(s)``: weighted ℓ1 as a plain ℓ1 problem.
+
+    ``min ½‖b − Ax‖² + λ Σ w_j x_j`` equals, with ``x = s ⊙ z`` and ``s = 1 / w``, the problem
+    ``min ½‖b − A diag(s) z‖² + λ 1ᵀz``. (The ridge applies to z.)
+    """
+
+    def __init__(self, base: QuadProblem, scale: np.ndarray) -> None:
+        self.base, self.scale = base, np.asarray(scale, dtype=float)
+        self._c0: np.ndarray = np.asarray(self.scale * base.c0)
+
+    @property
+    def n_atoms(self) -> int:
+        return self.base.n_atoms
+
+    @property
+    def c0(self) -> np.ndarray:
+        return self._c0
+
+    @property
+    def bb(self) -> float:
+        return self.base.bb
+
+    @property
+    def ridge(self) -> float:
+        return self.base.ridge
+
+    def columns(self, atoms: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        cols = self.base.columns(atoms, rows)
+        rs = self.scale if rows is None else self.scale[np.asarray(rows, dtype=np.int64)]
+        return np.asarray(rs[:, None] * cols * self.scale[np.asarray(atoms, dtype=np.int64)])
+
+
 def dense_gram(problem: QuadProblem) -> np.ndarray:
     """The whole Gram matrix ``AᵀA``, ndarray of shape (n_atoms, n_atoms) (small problems)."""
     return np.asarray(problem.columns(np.arange(problem.n_atoms)))
