@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from track_fakes import ANTENNAS, FPS
 
 from rgbw_service.track import Tracker
@@ -63,3 +64,25 @@ def test_position_evidence_assigns_a_device_without_chain_evidence() -> None:
     # a W position older than position_ms no longer counts
     stale = near.assign(5000, tracks)
     assert stale == {} or stale["d"].confidence < a["d"].confidence
+
+
+def test_position_evidence_matches_the_formula_per_device() -> None:
+    """β [log N(t_j; w_i, σ²) − log mean_j′ N(t_j′; w_i, σ²)] per device; 0 for a stale wᵢ."""
+    p = TemporalParams(position_weight=3.0, position_sd=1.0, position_ms=1500)
+    tracks = [_track(j, (1.0 + 2.0 * j, 2.0 + j)) for j in range(4)]
+    model = TemporalIdentity(ANTENNAS, 5.66, p)
+    model.observe(0, [Observation("old", (), (3.0, 3.0))], tracks)
+    w = {"a": (1.2, 2.1), "b": (6.5, 5.0)}
+    model.observe(2000, [Observation(d, (), xy) for d, xy in w.items()], tracks)
+    M = model.scores(["a", "old", "b"], tracks)
+    assert M.tolist() == [[0.0] * 4] * 3  # no rings: the chain scores stay 0
+    post = {d: model.posterior(d, tracks) for d in ("a", "old", "b")}
+    txy = np.array([tr.xy for tr in tracks])
+    for d, xy in w.items():
+        ll = -0.5 * np.sum((txy - np.array(xy)) ** 2, axis=1)
+        ev = 3.0 * (ll - np.log(np.mean(np.exp(ll))))
+        logits = np.append(ev + np.log(0.9 / 4), np.log(0.1))
+        want = np.exp(logits - np.log(np.sum(np.exp(logits))))
+        got = [post[d][j] for j in range(4)] + [post[d][None]]
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert post["old"][None] == pytest.approx(0.1 / (0.9 + 0.1))  # 1.5 s stale: no evidence

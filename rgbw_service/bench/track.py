@@ -5,6 +5,9 @@ exist: the tracker update (predict, gated Hungarian, update, initiation, deletio
 segmentation), and the temporal model (tracklet links, ring evidence for the devices with a new
 sample at about 3.5 Hz each, the joint assignment). Walkers move at 1–1.5 m/s in an 8 × 8 m
 site at 15 fps; the rings are drawn around the true distances with log-normal noise.
+``--params localizer`` runs the tracker and ``temporal`` parameters used with a real
+localizer's detections (``LOCALIZER_TRACKING``, ``LOCALIZER_IDENTITY``: the W-position term
+on), ``clean`` (default) those used with noisy truth.
 """
 
 from __future__ import annotations
@@ -21,20 +24,24 @@ from rgbw_service.radio.rings import Ring
 from rgbw_service.site.default import default_site
 from rgbw_service.track.identity.base import Observation
 from rgbw_service.track.identity.temporal import TemporalIdentity
+from rgbw_service.track.pipeline import LOCALIZER_IDENTITY, LOCALIZER_TRACKING
 from rgbw_service.track.tracker import Tracker
 
 FPS = 15.0
 
 
-def run_bench(*, people: int, devices: int, frames: int, seed: int) -> dict[str, object]:
+def run_bench(
+    *, people: int, devices: int, frames: int, seed: int, params: str = "clean"
+) -> dict[str, object]:
     site = default_site()
     rng = np.random.default_rng(seed)
     xy = rng.uniform(1.0, 7.0, (people, 2))
     goal = rng.uniform(1.0, 7.0, (people, 2))
     carrier = rng.integers(0, people, devices)
     axy = site.antenna_xy
-    tracker = Tracker()
-    ident = TemporalIdentity.for_site(site)
+    localizer = params == "localizer"
+    tracker = LOCALIZER_TRACKING.build() if localizer else Tracker()
+    ident = TemporalIdentity.for_site(site, LOCALIZER_IDENTITY if localizer else None)
     times, t_track = [], []
     for k in range(frames):
         d = goal - xy
@@ -49,7 +56,9 @@ def run_bench(*, people: int, devices: int, frames: int, seed: int) -> dict[str,
             for a, (ax, ay) in zip(site.antenna_ids, axy, strict=True):
                 r = float(np.hypot(p[0] - ax, p[1] - ay) * np.exp(rng.normal(0, 0.2)))
                 rings.append(Ring(a, float(ax), float(ay), max(r - 0.6, 0.0), r + 0.6))
-            obs.append(Observation(f"dev{i}", tuple(rings), None))
+            # the W-only position (used by the localizer parameters): the carrier + 1 m noise
+            w = p + rng.normal(0.0, 1.0, 2)
+            obs.append(Observation(f"dev{i}", tuple(rings), (float(w[0]), float(w[1]))))
         t = round(k * 1000 / FPS)
         t0 = time.perf_counter()
         tracks = tracker.update(t, det)
@@ -65,6 +74,7 @@ def run_bench(*, people: int, devices: int, frames: int, seed: int) -> dict[str,
     return {
         "people": people,
         "devices": devices,
+        "params": params,
         "frames": len(ms),
         "ms_per_frame_median": float(np.median(ms)),
         "ms_per_frame_p95": float(np.percentile(ms, 95)),
@@ -78,18 +88,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--devices", type=int, default=30)
     p.add_argument("--frames", type=int, default=600, help="frames timed (+30 warm-up)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--params",
+        choices=("clean", "localizer"),
+        default="clean",
+        help="tracker and temporal parameters: for noisy truth or for a real localizer",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
 def run(args: argparse.Namespace) -> int:
     res = run_bench(
-        people=args.people, devices=args.devices, frames=args.frames + 30, seed=args.seed
+        people=args.people,
+        devices=args.devices,
+        frames=args.frames + 30,
+        seed=args.seed,
+        params=args.params,
     )
     if args.json:
         print(json.dumps(res))
     else:
         print(
-            f"track + identity: {res['people']} people, {res['devices']} devices: "
+            f"track + identity ({res['params']} parameters): {res['people']} people, "
+            f"{res['devices']} devices: "
             f"median {res['ms_per_frame_median']:.3f} ms/frame, p95 "
             f"{res['ms_per_frame_p95']:.3f} ms (tracker alone {res['ms_tracker_median']:.3f} ms)"
         )

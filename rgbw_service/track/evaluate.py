@@ -23,7 +23,9 @@ from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.stream.frames import FrameBundle
 from rgbw_service.track.identity.temporal import TemporalParams
 from rgbw_service.track.pipeline import (
+    CLEAN_IDENTITY,
     CLEAN_TRACKING,
+    LOCALIZER_IDENTITY,
     LOCALIZER_TRACKING,
     IdentityPipeline,
     IdentityRun,
@@ -60,6 +62,11 @@ class NoisyTruthDetector:
 def tracking_for(detector: str) -> TrackerConfig:
     """The tracker parameters for a detector's error profile."""
     return CLEAN_TRACKING if is_noisy_truth(detector) else LOCALIZER_TRACKING
+
+
+def identity_for(detector: str) -> TemporalParams:
+    """The ``temporal`` parameters for a detector's error profile."""
+    return CLEAN_IDENTITY if is_noisy_truth(detector) else LOCALIZER_IDENTITY
 
 
 def is_noisy_truth(detector: str) -> bool:
@@ -141,8 +148,9 @@ def run_recording(
 ) -> IdentityRun:
     """Run the identity methods on a recording with the given detector and radio model.
 
-    ``tracking`` defaults to :data:`CLEAN_TRACKING` for noisy truth and
-    :data:`LOCALIZER_TRACKING` for a localizer.
+    ``tracking`` and ``params`` default to :data:`CLEAN_TRACKING` and
+    :data:`CLEAN_IDENTITY` for noisy truth, :data:`LOCALIZER_TRACKING` and
+    :data:`LOCALIZER_IDENTITY` for a localizer.
     """
     from rgbw_service.radio.model import load_model
     from rgbw_service.radio.pipeline import WPipeline
@@ -163,7 +171,7 @@ def run_recording(
         site,
         WPipeline(site, radio),
         methods=methods,
-        params=params,
+        params=params or identity_for(detector),
         tracker=(tracking or tracking_for(detector)).build(),
     )
     return run_identity(recording_frames(recording), detect, pipe)

@@ -73,6 +73,14 @@ CLEAN_TRACKING = TrackerConfig()
 LOCALIZER_TRACKING = TrackerConfig(q=0.5, r=0.35)
 """For a real localizer's detections (errors ≈ 0.3–0.5 m; tuned on seeds 500–501)."""
 
+CLEAN_IDENTITY = TemporalParams()
+"""``temporal`` parameters for clean tracks (noisy truth): the defaults."""
+LOCALIZER_IDENTITY = TemporalParams(position_weight=3.0, rebirth_penalty=4.0)
+"""``temporal`` parameters for a real localizer's tracks, which hop between people every
+second or two: the chain evidence is impure, so the device's current W position counts too
+(β = 3), and a rebirth link costs more (tuned on seeds 500–503, 2, 6 and 12 people, with the
+cascade's detections)."""
+
 
 class WFrame(Protocol):
     @property

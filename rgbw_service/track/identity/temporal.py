@@ -436,14 +436,20 @@ class TemporalIdentity:
         p = self.params
         if p.position_weight <= 0 or not tracks:
             return 0.0
-        txy = np.array([tr.xy for tr in tracks], dtype=float)
+        txy = np.array([tr.xy for tr in tracks], dtype=float)  # (J, 2)
         out = np.zeros((len(devices), len(tracks)))
+        rows, w = [], []
         for i, dev in enumerate(devices):
             tw = self._pos.get(dev)
-            if tw is None or t - tw[0] > p.position_ms:
-                continue
-            ll = -0.5 * np.sum((txy - np.asarray(tw[1])) ** 2, axis=1) / p.position_sd**2
-            out[i] = p.position_weight * (ll - (logsumexp(ll) - np.log(len(tracks))))
+            if tw is not None and t - tw[0] <= p.position_ms:
+                rows.append(i)
+                w.append(tw[1])
+        if rows:
+            # log N(t_j; w_i, σ_w² I) up to a constant, (n, J)
+            d2 = np.sum((txy[None, :, :] - np.asarray(w)[:, None, :]) ** 2, axis=2)
+            ll = -0.5 * d2 / p.position_sd**2
+            norm = logsumexp(ll, axis=1, keepdims=True) - np.log(len(tracks))
+            out[rows] = p.position_weight * (ll - norm)
         return out
 
     def assign(self, t: int, tracks: Sequence[TrackState]) -> dict[str, DeviceAssignment]:

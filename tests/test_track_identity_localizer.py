@@ -1,0 +1,210 @@
+"""The issue's edge cases with a real localizer's error profile and the parameters used for it.
+
+Detections: 0.3 m noise, 25 % misses, one false alarm per frame on average; W-only positions
+1 m off; the tracker and ``temporal`` run with ``LOCALIZER_TRACKING`` / ``LOCALIZER_IDENTITY``
+(the W-position term on). Four people in the 8 × 8 m site: sparse enough for the tracker to
+follow them (in the dense simulated crowds it cannot, see ``docs/tracking.md``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from track_fakes import ANTENNAS, FPS, Walkers, noisy_detections, observation
+
+from rgbw_service.track.evaluate import identity_for, tracking_for
+from rgbw_service.track.identity import Observation, TemporalIdentity
+from rgbw_service.track.identity.base import DeviceAssignment
+from rgbw_service.track.identity.temporal import TemporalParams
+from rgbw_service.track.output import DeviceRelinker, person_records
+from rgbw_service.track.pipeline import (
+    CLEAN_IDENTITY,
+    CLEAN_TRACKING,
+    LOCALIZER_IDENTITY,
+    LOCALIZER_TRACKING,
+    TrackerConfig,
+)
+from rgbw_service.track.tracker import TrackState
+
+
+@pytest.mark.parametrize(
+    ("detector", "tracking", "identity"),
+    [
+        ("noisy-truth", CLEAN_TRACKING, CLEAN_IDENTITY),
+        ("noisy-truth:0.3:0.2", CLEAN_TRACKING, CLEAN_IDENTITY),
+        ("cascade", LOCALIZER_TRACKING, LOCALIZER_IDENTITY),
+        ("rgbw-complete", LOCALIZER_TRACKING, LOCALIZER_IDENTITY),
+    ],
+)
+def test_parameters_follow_the_detector(
+    detector: str, tracking: TrackerConfig, identity: TemporalParams
+) -> None:
+    assert tracking_for(detector) == tracking
+    assert identity_for(detector) == identity
+    assert LOCALIZER_IDENTITY.position_weight > 0 and CLEAN_IDENTITY.position_weight == 0
+
+
+class LocalizerScene:
+    """Walkers seen through a localizer-like detector; devices report at about 3.5 Hz."""
+
+    def __init__(self, n: int, seed: int) -> None:
+        self.w = Walkers(n, seed=seed)
+        self.rng = np.random.default_rng(seed + 100)
+        self.tracker = LOCALIZER_TRACKING.build()
+        self.model = TemporalIdentity(ANTENNAS, 5.66, LOCALIZER_IDENTITY)
+        self.relink = DeviceRelinker(min_confidence=0.5)
+        self.k = 0
+        self.xy = self.w.xy
+        self.tracks: list[TrackState] = []
+
+    def _observation(self, dev: str, xy: np.ndarray) -> Observation:
+        o = observation(dev, xy, self.rng)
+        w = xy + self.rng.normal(0.0, 1.0, 2)  # the W-only position, 1 m off
+        return Observation(o.device, o.rings, (float(w[0]), float(w[1])))
+
+    def step(
+        self, carried: dict[str, int], visible: Callable[[int], bool] = lambda i: True
+    ) -> dict[str, DeviceAssignment]:
+        self.xy = self.w.step()
+        show = np.array([visible(i) for i in range(len(self.xy))], dtype=bool)
+        t = round(self.k * 1000 / FPS)
+        det = noisy_detections(self.xy[show], self.rng, sd=0.3, miss=0.25, false_alarms=1.0)
+        self.tracks = self.tracker.update(t, det)
+        self.model.on_tracklets(self.tracker.events)
+        obs = [
+            self._observation(dev, self.xy[i])
+            for dev, i in sorted(carried.items())
+            if self.rng.random() < 3.5 / FPS
+        ]
+        self.model.observe(t, obs, self.tracks)
+        self.k += 1
+        a = self.model.assign(t, self.tracks)
+        self.relink.step(self.tracks, a)
+        return a
+
+    def run(
+        self,
+        carried: dict[str, int],
+        seconds: float,
+        visible: Callable[[int], bool] = lambda i: True,
+    ) -> list[dict[str, DeviceAssignment]]:
+        return [self.step(carried, visible) for _ in range(int(seconds * FPS))]
+
+    def person_of(self, track: int | None) -> int | None:
+        """The person within 1 m of the track (None: no track or nobody near it)."""
+        for s in self.tracks:
+            if s.track == track:
+                d = np.linalg.norm(self.xy - s.xy, axis=1)
+                return int(d.argmin()) if d.min() <= 1.0 else None
+        return None
+
+
+def _share_right(
+    sc: LocalizerScene,
+    carried: dict[str, int],
+    seconds: float,
+    visible: Callable[[int], bool] = lambda i: True,
+) -> float:
+    """Share of (device, frame) pairs whose device is on a track within 1 m of its carrier."""
+    good = total = 0
+    for _ in range(int(seconds * FPS)):
+        a = sc.step(carried, visible)
+        for d, i in carried.items():
+            total += 1
+            good += int(d in a and sc.person_of(a[d].track) == i)
+    return good / total
+
+
+def test_w_position_term_helps_with_localizer_noise() -> None:
+    carried = {f"d{i}": i for i in range(4)}
+    shares: dict[str, list[float]] = {"clean": [], "localizer": []}
+    for seed in (11, 12, 13):
+        for name, params in (("clean", CLEAN_IDENTITY), ("localizer", LOCALIZER_IDENTITY)):
+            sc = LocalizerScene(4, seed=seed)
+            sc.model = TemporalIdentity(ANTENNAS, 5.66, params)
+            sc.run(carried, 10.0)
+            shares[name].append(_share_right(sc, carried, 10.0))
+    # measured: clean 0.58, localizer 0.67 (both below the noisy-truth figures: the tracks
+    # fragment and swap under 0.3 m noise and 25 % misses)
+    assert np.mean(shares["localizer"]) >= 0.6
+    assert np.mean(shares["localizer"]) >= np.mean(shares["clean"]) + 0.05
+
+
+def test_localizer_device_heard_before_its_person_is_seen() -> None:
+    sc = LocalizerScene(3, seed=12)
+    carried = {"d0": 0, "d1": 1, "d2": 2}
+    a = sc.run(carried, 3.0, visible=lambda i: i != 0)[-1]
+    assert sc.model.first_heard("d0") is not None
+    assert sc.person_of(a["d0"].track) != 0  # nobody tracks person 0 yet
+    sc.run(carried, 10.0)
+    assert _share_right(sc, {"d0": 0}, 3.0) >= 0.8
+
+
+def test_localizer_person_without_w_keeps_no_device() -> None:
+    sc = LocalizerScene(4, seed=13)
+    carried = {"d0": 0, "d1": 1, "d2": 2}  # person 3 sends nothing
+    sc.run(carried, 10.0)
+    on_3 = dict.fromkeys(carried, 0)
+    frames = int(3 * FPS)
+    for _ in range(frames):
+        a = sc.step(carried)
+        for d, x in a.items():
+            on_3[d] += int(sc.person_of(x.track) == 3)
+    # person 3 may take a device for a frame or two when passing a carrier (measured: 9 %
+    # of the device-frames), but holds none
+    assert max(on_3.values()) < 0.5 * frames
+    assert _share_right(sc, carried, 3.0) >= 0.6  # measured 0.76
+
+
+def test_localizer_two_devices_one_person() -> None:
+    sc = LocalizerScene(4, seed=14)
+    carried = {"phone": 0, "watch": 0, "d1": 1, "d2": 2}
+    sc.run(carried, 10.0)
+    assert _share_right(sc, {"phone": 0, "watch": 0}, 3.0) >= 0.8
+
+
+def test_localizer_device_that_goes_silent_is_dropped() -> None:
+    sc = LocalizerScene(3, seed=15)
+    sc.run({"d0": 0, "d1": 1, "d2": 2}, 6.0)
+    a = sc.run({"d1": 1, "d2": 2}, 6.0)[-1]  # active_ms = 5 s
+    assert set(a) == {"d1", "d2"}
+
+
+def test_localizer_more_devices_than_detections() -> None:
+    sc = LocalizerScene(4, seed=16)
+    carried = {f"d{i}": i for i in range(4)}
+    sc.run(carried, 10.0, visible=lambda i: i < 2)
+    a = sc.step(carried, visible=lambda i: i < 2)
+    per_track: dict[int, int] = {}
+    for x in a.values():
+        if x.track is not None:
+            per_track[x.track] = per_track.get(x.track, 0) + 1
+    assert max(per_track.values(), default=0) <= 2  # a track takes at most two devices
+    assert _share_right(sc, {"d0": 0, "d1": 1}, 3.0, visible=lambda i: i < 2) >= 0.8
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limitation: under localizer noise the tracks fragment, the device is often "
+    "unassigned or below the relinker's confidence when its person's new track is born, and "
+    "the public id is not kept (noisy truth: tests/test_track_identity.py)",
+)
+def test_localizer_leave_and_reenter_keeps_the_public_id() -> None:
+    kept = 0
+    for seed in (17, 18, 19):
+        sc = LocalizerScene(2, seed=seed)
+        carried = {"d0": 0, "d1": 1}
+
+        def public_of_d0(a: dict[str, DeviceAssignment], sc: LocalizerScene = sc) -> int | None:
+            recs = person_records(sc.tracks, a, sc.relink)
+            return next((r.track for r in recs if r.device == "d0"), None)
+
+        before = [public_of_d0(a) for a in sc.run(carried, 12.0)]
+        sc.run(carried, 3.0, visible=lambda i: i != 0)  # person 0 leaves the view
+        after = [public_of_d0(a) for a in sc.run(carried, 8.0)]
+        last_before = next((x for x in reversed(before) if x is not None), None)
+        last_after = next((x for x in reversed(after) if x is not None), None)
+        kept += int(last_before is not None and last_after == last_before)
+    assert kept >= 2
