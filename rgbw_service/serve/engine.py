@@ -98,12 +98,24 @@ class TrackingEngine:
     def __init__(
         self, site: Site, localizer: Localizer, w: SharedW, *, method: str = "temporal"
     ) -> None:
-        from rgbw_service.track.pipeline import IdentityPipeline
+        from rgbw_service.track.pipeline import (
+            LOCALIZER_IDENTITY,
+            LOCALIZER_TRACKING,
+            IdentityPipeline,
+        )
 
         self.localizer = localizer
         self.w = w
         self.method = method
-        self.pipeline = IdentityPipeline(site, w, methods=(method,))  # type: ignore[arg-type]
+        # live detections come from a real localizer: its tracker and identity parameters
+        # (docs/tracking.md), as `rgbw eval --task identity` uses for a localizer
+        self.pipeline = IdentityPipeline(
+            site,
+            w,
+            methods=(method,),  # type: ignore[arg-type]
+            tracker=LOCALIZER_TRACKING.build(),
+            params=LOCALIZER_IDENTITY,
+        )
         self._pending: tuple[Localizer, Any] | None = None
         self._lock = threading.Lock()
         self.swaps = 0
