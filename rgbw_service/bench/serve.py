@@ -216,6 +216,7 @@ def _daemon(
     wait_ms: int,
     ports: list[int],
     fixed_wait: bool,
+    self_calibration: bool = True,
 ) -> subprocess.Popen[bytes]:
     cmd = [
         sys.executable,
@@ -235,6 +236,7 @@ def _daemon(
         f"tcp/127.0.0.1:{free_port()}",
         "--no-multicast-scouting",
         *(["--fixed-wait"] if fixed_wait else []),
+        *([] if self_calibration else ["--no-self-calibration"]),
     ]
     for p in ports:
         cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
@@ -252,6 +254,7 @@ def run_latency(
     fixed_wait: bool = False,
     cameras: int = 1,
     minutes: float | None = None,
+    self_calibration: bool = True,
 ) -> dict[str, Any]:
     """One run: ``cameras`` sites (one daemon each) replayed at real pace; latency measured on
     the first; every daemon's counters and memory queried at the end."""
@@ -272,6 +275,7 @@ def run_latency(
             wait_ms=wait_ms,
             ports=[p_src, p_con],
             fixed_wait=fixed_wait,
+            self_calibration=self_calibration,
         )
         for k, (path, _, model) in enumerate(sites)
     ]
@@ -450,6 +454,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--minutes", type=float, default=None, help="loop the scene this long (memory run)"
     )
     p.add_argument("--seed", type=int, default=7)
+    p.add_argument(
+        "--no-self-calibration",
+        dest="self_calibration",
+        action="store_false",
+        help="rgbw-serve --no-self-calibration (no model refits, so no model swaps)",
+    )
     p.add_argument("--workdir", type=Path, default=None, help="cache the simulated scenes here")
     p.add_argument("--json", action="store_true")
 
@@ -469,6 +479,7 @@ def run(args: argparse.Namespace) -> int:
         fixed_wait=args.fixed_wait,
         cameras=args.cameras,
         minutes=args.minutes,
+        self_calibration=args.self_calibration,
     )
     res["machine"] = machine_info()
     res["settings"] = {
@@ -479,6 +490,7 @@ def run(args: argparse.Namespace) -> int:
         "wait_ms": args.wait_ms,
         "adaptive_wait": not args.fixed_wait,
         "method": args.method,
+        "self_calibration": args.self_calibration,
     }
     bare, served = res["bare_ms"], res["served_ms"]
     res["target_p99_ms"] = 1.5 * bare["p99"] + args.wait_ms
