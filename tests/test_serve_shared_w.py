@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from test_radio_shared_w import Counting
 
 from rgbw_service.evaluation import iter_frames
 from rgbw_service.localize.localizer import SparseLocalizer
@@ -23,17 +24,6 @@ from rgbw_service.serve.engine import (
 from rgbw_service.stream.frames import FrameBundle
 
 DATA = Path(__file__).parent / "data" / "golden_scene"
-
-
-class Counting:
-    """A W source that counts the frames it computes."""
-
-    def __init__(self, w: WPipeline) -> None:
-        self.w, self.calls = w, 0
-
-    def process(self, frame: FrameBundle) -> FrameW:
-        self.calls += 1
-        return self.w.process(frame)
 
 
 def _frames(n: int) -> list[FrameBundle]:

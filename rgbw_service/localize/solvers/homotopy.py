@@ -37,7 +37,7 @@ import numpy as np
 
 from rgbw_service.localize.solvers.active_set import sum_constrained
 from rgbw_service.localize.solvers.kernels import kernel_data
-from rgbw_service.localize.solvers.path_kernel import run_path
+from rgbw_service.localize.solvers.path_kernel import _stop_residual, run_path
 from rgbw_service.localize.solvers.problem import QuadProblem
 
 _TINY = 1e-12
@@ -69,17 +69,18 @@ class HomotopyResult:
     n_screened: int
 
 
-def _segment_stop_residual(R0: float, a1: float, a2: float, eps_sq: float) -> float:
-    """Smallest t > 0 with R0 + 2·a1·t + a2·t² = eps_sq, or inf."""
-    gap = R0 - eps_sq
-    if gap <= 0:
-        return 0.0
-    if a2 <= _TINY:
-        return gap / (-2.0 * a1) if a1 < 0 else np.inf
-    disc = a1 * a1 - a2 * gap
-    if disc < 0:
-        return np.inf
-    return float((-a1 - np.sqrt(disc)) / a2)
+def _trivial(
+    c0: np.ndarray, bb: float, target_sum: float | None, eps_sq: float | None
+) -> tuple[np.ndarray, np.ndarray, float, float, bool, int] | None:
+    """The result of a run that has nothing to do (target met at x = 0, or no atom), or None."""
+    empty = np.zeros(0, dtype=np.int64)
+    if eps_sq is not None and bb <= eps_sq:
+        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
+    if target_sum is not None and target_sum <= 0:
+        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
+    if c0.size == 0:
+        return empty, np.zeros(0), 0.0, bb, False, 0
+    return None
 
 
 def _inverse(G: np.ndarray) -> np.ndarray:
@@ -104,12 +105,9 @@ def _run_numpy(
     c0 = problem.c0[rows]
     bb = problem.bb
     empty = np.zeros(0, dtype=np.int64)
-    if eps_sq is not None and bb <= eps_sq:
-        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
-    if target_sum is not None and target_sum <= 0:
-        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
-    if rows.size == 0:
-        return empty, np.zeros(0), 0.0, bb, False, 0
+    done = _trivial(c0, bb, target_sum, eps_sq)
+    if done is not None:
+        return done
     j0 = int(np.argmax(c0))
     lam = float(c0[j0])
     if lam <= lam_min:
@@ -161,7 +159,7 @@ def _run_numpy(
             R0 = float(bb - 2.0 * c0[A] @ x + x @ Gd_SS @ x)
             a1 = float(-c0[A] @ d + x @ Gd_SS @ d)
             a2 = float(d @ Gd_SS @ d)
-            t_stop = _segment_stop_residual(R0, a1, a2, eps_sq)
+            t_stop = _stop_residual(R0, a1, a2, eps_sq)
         t = min(t_join, t_drop, t_floor, t_stop)
         x = np.maximum(x + t * d, 0.0)
         c -= t * a
@@ -227,20 +225,17 @@ def _run(
 ) -> tuple[np.ndarray, np.ndarray, float, float, bool, int]:
     """:func:`_run_numpy` as one compiled call (:mod:`.path_kernel`) when the problem has
     closed-form tables or is small enough for a dense Gram matrix; same results."""
+    c0 = problem.c0[rows]
+    bb = problem.bb
+    empty = np.zeros(0, dtype=np.int64)
+    done = _trivial(c0, bb, target_sum, eps_sq)
+    if done is not None:
+        return done
     data = kernel_data(problem, dense_limit=2000)
     if data is None:
         return _run_numpy(
             problem, rows, target_sum=target_sum, eps_sq=eps_sq, lam_min=lam_min, max_iter=max_iter
         )
-    c0 = problem.c0[rows]
-    bb = problem.bb
-    empty = np.zeros(0, dtype=np.int64)
-    if eps_sq is not None and bb <= eps_sq:
-        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
-    if target_sum is not None and target_sum <= 0:
-        return empty, np.zeros(0), float(c0.max(initial=0.0)), bb, True, 0
-    if rows.size == 0:
-        return empty, np.zeros(0), 0.0, bb, False, 0
     if float(c0.max()) <= lam_min:
         return empty, np.zeros(0), float(c0.max()), bb, False, 0
     G, tables, sub = data
