@@ -21,8 +21,9 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--method",
         default="ring-only",
-        help="localization method (default ring-only: the best measured method that keeps up "
-        "in real time here; the paper's cascade runs at about 1 frame/s, see the README)",
+        help="localization method (default ring-only, the lightest: the demo runs the replay, "
+        "the service and the console in one process; cascade, rgbw-serve's default, works "
+        "too, at a higher latency here, see the README)",
     )
     p.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="pictures here")
     p.add_argument("--json", action="store_true", help="print the final figures as JSON")

@@ -27,7 +27,7 @@ from rgbw_service.demo.snapshot import draw_fig6
 from rgbw_service.demo.view import LiveView
 from rgbw_service.evaluation.localization import LocalizationTally
 from rgbw_service.recording.reader import Recording, TruthFrame
-from rgbw_service.serve.engine import build_engine
+from rgbw_service.serve.engine import build_engine, warm_up
 from rgbw_service.serve.node import ServeNode
 from rgbw_service.serve.replay import replay, retime_offset
 from rgbw_service.serve.service import Service
@@ -89,7 +89,7 @@ def run_demo(
     rec = Recording(scene_dir)
     site = rec.site
     truth = _truth_by_t(rec)
-    offset = retime_offset(rec)
+    offset = 0  # set just before the replay starts: latency must not include the set-up
     score = LiveScore()
     last: dict[str, Any] = {}
     view = LiveView()
@@ -98,6 +98,7 @@ def run_demo(
         last["frame"], last["people"] = frame, people_out
 
     engine = build_engine(site, method=method, model=model_path)
+    warm_up(lambda: build_engine(site, method=method, model=model_path), site)
     settings = loopback_settings()
     print(
         f"4/4 live: replaying onto Zenoh (in-process peer on {settings.listen[0]}), "
@@ -122,6 +123,7 @@ def run_demo(
         with ServeNode(session, service, ident="demo"):
             service.start()
             stop = threading.Event()
+            offset = retime_offset(rec)
             rp = threading.Thread(
                 target=lambda: replay(rec, ZenohPublisher(session), offset_ms=offset),
                 daemon=True,
@@ -199,7 +201,8 @@ def _finish(
     with score.lock:
         t = score.tally
         lat = list(score.latency_ms)
-    counters = service.snapshot()["counters"]
+    snap = service.snapshot()
+    counters = snap["counters"]
     return {
         "method": method,
         "live": {
@@ -208,6 +211,7 @@ def _finish(
             "precision": t.precision,
             "latency_ms": {"p50": _pct(lat, 50), "p99": _pct(lat, 99)},
             "frames_skipped": counters.get("frames_skipped", 0),
+            "engine_ms": snap.get("engine_ms"),
         },
         "offline": offline,
         "offline_detections": raw,
