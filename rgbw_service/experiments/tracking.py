@@ -6,9 +6,11 @@ size is simulated and the three identity methods run side by side on the same tr
 ``greedy`` and ``hungarian`` (the paper's model) at every anchor point, ``temporal`` (ours).
 Printed: the correct-assignment rate (all anchors, and anchors ≥ 10 s after the device was
 first heard) beside the paper's numbers, the share of pairs whose carrier is tracked at all (the
-ceiling of every method: the others count as wrong), tracking MOTA / IDF1, and with ``--plot``
-the accuracy against observation time. Seeds 1–9 and 500–503 were used for tuning; the
-default seeds are never those.
+ceiling of every method: the others count as wrong), tracking MOTA / IDF1, how long a person
+keeps one track ("same track s": the mean run, and in brackets the duration-weighted mean; see
+``track.evaluate.same_track_runs``), and with ``--plot`` the accuracy against observation
+time. ``--param NAME=VALUE`` overrides a parameter of ``temporal``. Seeds 1–9 and 500–503
+were used for tuning; the default seeds are never those.
 
 A localizer's detections are cached per (recording, detector, model) in
 ``WORKDIR/detections`` (``--workdir``), so that identity experiments re-run in seconds; delete
@@ -18,6 +20,7 @@ the directory after changing a localizer.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import tempfile
@@ -31,9 +34,13 @@ from rgbw_service.track.evaluate import (
     CURVE_EDGES_S,
     NOISY_TRUTH,
     accuracy_curve,
+    identity_for,
     identity_summary,
     is_noisy_truth,
     run_recording,
+    same_track_runs,
+    same_track_summary,
+    with_overrides,
 )
 from rgbw_service.track.metrics import mot_scores
 from rgbw_service.track.pipeline import METHODS
@@ -71,12 +78,14 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     bad = TUNING_SEEDS & set(args.seeds)
     if bad and not args.allow_tuning_seeds:
         raise SystemExit(f"seeds {sorted(bad)} were used for tuning; pass --allow-tuning-seeds")
+    params = with_overrides(identity_for(args.detector), args.param)
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="rgbw-table3-"))
     workdir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     curves: dict[str, dict[int, list[list[float]]]] = {m: {} for m in METHODS}
     for n in args.people:
         agg: dict[str, list[float]] = {}
+        runs: list[float] = []
         per_seed = []
         for seed in args.seeds:
             model = _model(workdir, args.calib_offset + seed, args.calib_seconds, args.preset)
@@ -90,10 +99,14 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                 Recording(rec_dir),
                 model=model,
                 detector=args.detector,
+                params=params,
                 seed=seed,
                 cache_dir=workdir / "detections",
             )
             res: dict[str, Any] = {"seed": seed, "ms_per_frame_tracker": run.ms_per_frame}
+            seed_runs = same_track_runs(run)
+            runs += seed_runs
+            res.update(same_track_summary(seed_runs))
             for m in METHODS:
                 s = identity_summary(run, m)
                 res[m] = s
@@ -117,6 +130,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                 row[f"{m}_{k}"] = sum(agg[f"{m}.{k}"]) / pairs if pairs else math.nan
         row["mota"] = sum(agg["mota"]) / len(agg["mota"])
         row["idf1"] = sum(agg["idf1"]) / len(agg["idf1"])
+        row.update(same_track_summary(runs))
         rows.append(row)
     curve_out = {
         m: {n: [c[0] / c[1] if c[1] else math.nan for c in v] for n, v in by_n.items()}
@@ -124,6 +138,8 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     }
     return {
         "detector": args.detector,
+        "params": dataclasses.asdict(params),
+        "overrides": list(args.param),
         "detector_note": "truth + noise, NOT a localizer" if is_noisy_truth(args.detector) else "",
         "preset": args.preset,
         "seeds": list(args.seeds),
@@ -137,8 +153,10 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
 def _print(out: dict[str, Any]) -> None:
     note = f" ({out['detector_note']})" if out["detector_note"] else ""
     print(f"Table 3 — detector {out['detector']}{note}, {out['preset']}, seeds {out['seeds']}")
+    if out["overrides"]:
+        print(f"temporal parameters overridden: {', '.join(out['overrides'])}")
     print("people | paper greedy | paper model | greedy | hungarian | temporal | temporal≥10s "
-          "| tracked | MOTA  | IDF1")  # fmt: skip
+          "| tracked | MOTA  | IDF1  | same track s")  # fmt: skip
     for r in out["rows"]:
         pg, pm = PAPER_TABLE3.get(r["people"], (math.nan, math.nan))
         print(
@@ -146,7 +164,7 @@ def _print(out: dict[str, Any]) -> None:
             f"| {100 * r['hungarian_accuracy']:8.1f}% | {100 * r['temporal_accuracy']:7.1f}% "
             f"| {100 * r['temporal_accuracy_after_10s']:11.1f}% "
             f"| {100 * r['temporal_carrier_tracked']:6.1f}% | {r['mota']:.3f} "
-            f"| {r['idf1']:.3f}"
+            f"| {r['idf1']:.3f} | {r['same_track_s']:4.1f} ({r['same_track_weighted_s']:.1f})"
         )
 
 
@@ -185,6 +203,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calib-seconds", type=float, default=120.0)
     p.add_argument("--workdir", type=Path, default=None, help="keep recordings here")
     p.add_argument("--allow-tuning-seeds", action="store_true")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a parameter of temporal (repeatable; e.g. memory_s=5; default: the "
+        "detector's, LOCALIZER_IDENTITY or CLEAN_IDENTITY)",
+    )
     p.add_argument("--plot", type=Path, default=None, help="write the accuracy-vs-time plot")
     p.add_argument("--json", action="store_true", help="print JSON")
 

@@ -8,6 +8,7 @@ are labelled as such.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -67,6 +68,29 @@ def tracking_for(detector: str) -> TrackerConfig:
 def identity_for(detector: str) -> TemporalParams:
     """The ``temporal`` parameters for a detector's error profile."""
     return CLEAN_IDENTITY if is_noisy_truth(detector) else LOCALIZER_IDENTITY
+
+
+def with_overrides(params: TemporalParams, items: Sequence[str]) -> TemporalParams:
+    """``params`` with ``NAME=VALUE`` overrides (``--param``), each checked by name and type."""
+    fields = {f.name: f for f in dataclasses.fields(TemporalParams)}
+    changes: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or name not in fields:
+            raise InputError(
+                f"--param: expected NAME=VALUE with NAME one of {', '.join(sorted(fields))}, "
+                f"got {item!r}"
+            )
+        kind = int if isinstance(getattr(params, name), int) else float
+        try:
+            changes[name] = kind(text)
+        except ValueError:
+            raise InputError(
+                f"--param {name}: expected {'an integer' if kind is int else 'a number'}, "
+                f"got {text!r}"
+            ) from None
+    return dataclasses.replace(params, **changes)
 
 
 def is_noisy_truth(detector: str) -> bool:
@@ -234,4 +258,36 @@ def tracked_summary(run: IdentityRun, method: str) -> dict[str, float]:
     return {
         "carrier_tracked": covered / total if total else nan,
         "accuracy_when_tracked": good / covered if covered else nan,
+    }
+
+
+def same_track_runs(run: IdentityRun) -> list[float]:
+    """How long each person keeps one track: the durations (s) of the runs of consecutive
+    frames in which the same track is matched (within 1 m) to a person. A run ends when the
+    person's track changes or no track is matched (an unmatched stretch is not a run), or at
+    the recording's end."""
+    open_runs: dict[int, tuple[int, int]] = {}  # person → (track, start ms)
+    out: list[float] = []
+    last_t = 0
+    for t, by_person in run.owners:
+        for person, (track, start) in list(open_runs.items()):
+            if by_person.get(person) != track:
+                out.append((t - start) / 1000.0)
+                del open_runs[person]
+        for person, track in by_person.items():
+            open_runs.setdefault(person, (track, t))
+        last_t = t
+    out += [(last_t - start) / 1000.0 for _, start in open_runs.values()]
+    return out
+
+
+def same_track_summary(runs: Sequence[float]) -> dict[str, float]:
+    """The mean of :func:`same_track_runs` and its duration-weighted mean (Σ d² / Σ d: how long
+    the run lasts that an average tracked moment belongs to), s."""
+    d = np.asarray(runs, dtype=float)
+    total = float(d.sum())
+    nan = float("nan")
+    return {
+        "same_track_s": float(d.mean()) if d.size else nan,
+        "same_track_weighted_s": float(np.sum(d**2) / total) if total > 0 else nan,
     }

@@ -213,6 +213,7 @@ class IdentityRun:
     frames : per frame (t, truth, records by method) for the tracking metrics
     tracked : per frame, the truth people that some confirmed track is matched to (a device
         whose carrier is not among them cannot be assigned correctly at that frame)
+    owners : per frame, (UNIX ms, truth person id → the track matched to them)
     """
 
     anchors: dict[str, list[AnchorAssignment]] = field(default_factory=dict)
@@ -220,6 +221,7 @@ class IdentityRun:
     first_heard: dict[str, int] = field(default_factory=dict)
     frames: list[tuple[TruthFrame, Mapping[str, list[PersonRecord]]]] = field(default_factory=list)
     tracked: list[frozenset[int]] = field(default_factory=list)
+    owners: list[tuple[int, dict[int, int]]] = field(default_factory=list)
     ms_per_frame: float = 0.0
 
 
@@ -252,6 +254,7 @@ def run_identity(
             run.first_heard.setdefault(d, fb.t)
         owner = match_tracks(res.tracks, tf)
         run.tracked.append(frozenset(owner.values()))
+        run.owners.append((fb.t, {p: k for k, p in owner.items()}))
         for m in pipeline.methods:
             a = res.assigned[m]
             run.anchors[m].append(
