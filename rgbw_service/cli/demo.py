@@ -20,10 +20,9 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=7, help="scene seed (the calibration uses another)")
     p.add_argument(
         "--method",
-        default="ring-only",
-        help="localization method (default ring-only, the lightest: the demo runs the replay, "
-        "the service and the console in one process; cascade, rgbw-serve's default, works "
-        "too, at a higher latency here, see the README)",
+        default="cascade",
+        help="localization method (default cascade, as rgbw-serve; ring-only is the lightest: "
+        "the demo runs the replay, the service and the console in one process)",
     )
     p.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="pictures here")
     p.add_argument("--json", action="store_true", help="print the final figures as JSON")

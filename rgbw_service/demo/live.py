@@ -64,7 +64,7 @@ def run_demo(
     seconds: float = 20.0,
     seed: int = 7,
     calib_seed: int = 1007,
-    method: str = "ring-only",
+    method: str = "cascade",
     out: Path | None = None,
 ) -> dict[str, Any]:
     """Run the live demo; returns the final figures (also printed by the CLI)."""
@@ -212,6 +212,8 @@ def _finish(
             "latency_ms": {"p50": _pct(lat, 50), "p99": _pct(lat, 99)},
             "frames_skipped": counters.get("frames_skipped", 0),
             "engine_ms": snap.get("engine_ms"),
+            "service_latency_ms": snap.get("latency_ms"),
+            "rss_delay_ms": snap.get("rss_delay_ms"),
         },
         "offline": offline,
         "offline_detections": raw,
