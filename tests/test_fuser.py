@@ -126,3 +126,92 @@ def test_adaptive_wait_never_exceeds_the_bound() -> None:
     for k in range(40):  # a slow link: samples arrive 400 ms late
         fu.push(_s(1000 + 20 * k, f"d{k}"), arrival_ms=1400 + 20 * k)
     assert fu.rss_delay_ms == 400 and fu.hold_ms(0) == 100
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    values=st.lists(st.integers(0, 40), max_size=300),
+    capacity=st.integers(1, 12),
+    same_slot=st.booleans(),
+)
+def test_recent_keys_remembers_exactly_the_last_distinct_keys(
+    values: list[int], capacity: int, same_slot: bool
+) -> None:
+    """The same answers as a FIFO of the last ``capacity`` distinct keys (a dict), also when
+    every key has the same home slot in the index (one long probe run)."""
+    from rgbw_service.stream.recent import RecentKeys
+
+    def key(v: int) -> object:
+        # ints hash to themselves: multiples of 32 share slot 0 of an index of ≤ 32 slots
+        return 32 * v if same_slot else ("rss", f"d{v}", v)
+
+    recent = RecentKeys(capacity)
+    ref: dict[object, None] = {}
+    for v in values:
+        new = key(v) not in ref
+        assert recent.add(key(v)) is new
+        if new:
+            ref[key(v)] = None
+            if len(ref) > capacity:
+                del ref[next(iter(ref))]
+        assert len(recent) == len(ref)
+        assert [key(w) in recent for w in range(41)] == [key(w) in ref for w in range(41)]
+
+
+def test_recent_keys_rejects_a_capacity_below_one() -> None:
+    from rgbw_service.stream.recent import RecentKeys
+
+    with pytest.raises(ValueError, match="capacity"):
+        RecentKeys(0)
+
+
+def test_recent_keys_tells_apart_every_time_of_one_name() -> None:
+    """Keys are compared by hash: the fuser's (kind, name, t) of one name never collide."""
+    from rgbw_service.stream.recent import RecentKeys
+
+    times = range(1_765_000_000_000, 1_765_000_000_000 + 20_000)  # UNIX ms
+    recent = RecentKeys(len(times))
+    assert all(recent.add(("rss", "02:00:00:00:00:01", t)) for t in times)
+    assert len(recent) == len(times) and ("rss", "02:00:00:00:00:01", times[0]) in recent
+
+
+def test_duplicate_filter_memory_is_flat_once_full(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Once the duplicate filter holds its last N keys, more messages allocate nothing more
+    in the fuser: a dict used as that FIFO grew its table again at ~1.75 N insertions and
+    rebuilt it every ~2.5 N (the daemon's memory stepped up every few minutes)."""
+    import tracemalloc
+
+    from rgbw_service.stream import fuser as fuser_module
+    from rgbw_service.stream import recent as recent_module
+
+    cap = 2000
+    monkeypatch.setattr(fuser_module, "_DEDUP_MEMORY", cap)
+    fu = Fuser(adaptive=False, window_ms=200, wait_ms=0, delay_history=100)
+    devices = [f"dev{i}" for i in range(50)]
+    ours = [
+        tracemalloc.Filter(True, fuser_module.__file__),
+        tracemalloc.Filter(True, recent_module.__file__),
+    ]
+
+    def run(start: int, n: int) -> None:
+        for k in range(start, start + n):  # one sample a ms, a frame every 50 ms
+            fu.push(_s(k, devices[k % 50]), arrival_ms=k)
+            if k % 50 == 49:
+                fu.push(_f(k), arrival_ms=k)
+
+    def traced() -> int:
+        snap = tracemalloc.take_snapshot().filter_traces(ours)
+        return sum(s.size for s in snap.statistics("filename"))
+
+    tracing = tracemalloc.is_tracing()
+    tracemalloc.start()
+    try:
+        run(0, cap + cap // 4)  # full
+        full = traced()
+        run(cap + cap // 4, 8 * cap)
+        later = traced()
+    finally:
+        if not tracing:
+            tracemalloc.stop()
+    assert fu.counters["duplicate_rss"] == 0 and len(fu._seen) == cap
+    assert later - full < 4096, f"the fuser grew by {later - full} bytes once full"

@@ -5,8 +5,9 @@ for ``wait_ms`` of arrival time so that RSS samples of its window ``(t − windo
 are still in flight can join it, then releases it. Nothing is dropped silently; every message
 that is not used as it should be is counted by reason:
 
-- ``duplicate_rss`` / ``duplicate_frames``: the same (device, t) or (camera, t) seen again;
-  dropped.
+- ``duplicate_rss`` / ``duplicate_frames``: the same (device, t) or (camera, t) seen again
+  among the last 50 000 messages (:class:`~rgbw_service.stream.recent.RecentKeys`: fixed
+  memory); dropped.
 - ``late_rss``: a sample that would have belonged to the window of a frame already released;
   it is kept for the frames still to come, and counted.
 - ``late_frames``: a frame older than one already released (the worker is always given the
@@ -31,12 +32,13 @@ tested deterministically and shared by the live service and replay tests.
 from __future__ import annotations
 
 import bisect
-from collections import Counter, OrderedDict, deque
+from collections import Counter, deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
+from rgbw_service.stream.recent import RecentKeys
 from rgbw_service.wire.codec import FgFrame, Message, RssSample
 
 DEFAULT_WAIT_MS = 150
@@ -95,17 +97,13 @@ class Fuser:
         self._seq = 0
         self._held: list[_Held] = []  # sorted by frame t
         self._released_t: dict[str, int] = {}  # camera → t of the newest released frame
-        self._seen: OrderedDict[tuple[str, str, int], None] = OrderedDict()
+        # the last _DEDUP_MEMORY (kind, name, t) keys, in memory allocated here once (a dict
+        # used as a FIFO would rebuild its table every few minutes, see .recent)
+        self._seen = RecentKeys(_DEDUP_MEMORY)
 
     # -- input ----------------------------------------------------------------------------------
     def _duplicate(self, kind: str, name: str, t: int) -> bool:
-        key = (kind, name, t)
-        if key in self._seen:
-            return True
-        self._seen[key] = None
-        if len(self._seen) > _DEDUP_MEMORY:
-            self._seen.popitem(last=False)
-        return False
+        return not self._seen.add((kind, name, t))
 
     def push(self, msg: Message, arrival_ms: int) -> list[FrameBundle]:
         """Add a message that arrived at ``arrival_ms``; return the frames now ready."""
