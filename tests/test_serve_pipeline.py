@@ -172,3 +172,31 @@ def test_replay_keeps_the_schedule_and_shifts_loops(tmp_path: Path) -> None:
     first = [p for _, p in pub.sent[:6]]
     original = [codec.pack(p) for _, _, p in Recording(tmp_path).iter_raw()]
     assert first == original  # byte for byte
+
+
+def test_identity_state_forgets_devices_after_the_ttl() -> None:
+    """Phones that change their addresses: the state queryable keeps only the devices updated
+    within ``identity_ttl_ms`` (swept every 10 s of frame time)."""
+    import pytest
+
+    from rgbw_service.errors import InputError
+    from rgbw_service.site.default import default_site
+    from rgbw_service.stream.frames import FrameBundle
+    from rgbw_service.wire.codec import PersonOut
+
+    class NoEngine:
+        def process(self, frame: FrameBundle) -> list[PersonOut]:
+            return []
+
+    site = default_site()
+    cam = site.camera(None)
+    mask = np.zeros((cam.height, cam.width), dtype=bool)
+    svc = Service(site, NoEngine(), MemoryPublisher(), identity_ttl_ms=30_000)
+    for k in range(120):  # a new address every second for 2 minutes
+        t = 1_000_000 + 1000 * k
+        svc.publish(FrameBundle(t, cam.id, mask, ()), [PersonOut(1.0, 1.0, 7, f"mac-{k}")])
+    kept = [k.rsplit("/", 1)[1] for k, _ in svc.state_identity("*")]
+    assert "mac-119" in kept and "mac-0" not in kept
+    assert len(kept) <= 30 + 10 + 1
+    with pytest.raises(InputError, match="--identity-ttl-s: expected a positive time"):
+        Service(site, NoEngine(), MemoryPublisher(), identity_ttl_ms=0)

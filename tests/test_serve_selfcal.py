@@ -85,3 +85,15 @@ def test_a_failed_refit_keeps_the_model() -> None:
     assert sc.maybe_refit()
     sc.join(5)
     assert models == [] and sc.counters["refit_errors"] == 1
+
+
+def test_collector_stays_bounded_between_refits() -> None:
+    """One person who never covers enough cells for a refit: the labelled samples are kept in
+    the window of ``max_samples`` and the collector does not grow past twice that."""
+    sc = SelfCalibration(default_site(), lambda m: None, max_samples=10)
+    one = [PersonOut(2.0, 3.0)]
+    for k in range(100):
+        assert sc.observe(_frame(1000 + 200 * k, ["d1"]), one) == 1
+    assert len(sc._kept) == 10 and len(sc.collector) <= 20
+    assert sc.collector.counters["reading: unknown antenna"] == 100  # counts carried over
+    assert not sc.maybe_refit()  # one cell: not ready

@@ -22,7 +22,7 @@ from rgbw_service.methods import registry
 from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper, warm_up
 from rgbw_service.serve.node import ServeNode
 from rgbw_service.serve.selfcal import SelfCalibration
-from rgbw_service.serve.service import Service
+from rgbw_service.serve.service import DEFAULT_IDENTITY_TTL_MS, Service
 from rgbw_service.site.model import load_site
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
 from rgbw_service.stream.fuser import DEFAULT_WAIT_MS
@@ -74,6 +74,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="every frame waits --wait-ms (default: only as long as measured RSS delays need, "
         "at most --wait-ms)",
     )
+    p.add_argument(
+        "--identity-ttl-s",
+        type=float,
+        default=DEFAULT_IDENTITY_TTL_MS / 1000,
+        help="the state/identity queryable keeps a device this long after its last update, s "
+        f"(default {DEFAULT_IDENTITY_TTL_MS // 1000})",
+    )
     p.add_argument("--id", dest="ident", default=None, help="daemon id (default: host-pid)")
     p.add_argument(
         "--no-warm-up",
@@ -120,6 +127,7 @@ def build_service(args: argparse.Namespace, publisher: Any) -> Service:
         wait_ms=args.wait_ms,
         adaptive_wait=args.adaptive_wait,
         selfcal=selfcal,
+        identity_ttl_ms=round(1000 * args.identity_ttl_s),
     )
 
 

@@ -90,6 +90,9 @@ class SelfCalibration:
         p = people[0]
         added = 0
         with self._lock:
+            if len(self._last_t) > 1024:  # older than max_age_ms: never labelled again
+                horizon = frame.t - self.max_age_ms
+                self._last_t = {d: t for d, t in self._last_t.items() if t >= horizon}
             for s in frame.rss:
                 if frame.t - s.t > self.max_age_ms or s.t <= self._last_t.get(s.device, -1):
                     continue
@@ -98,6 +101,8 @@ class SelfCalibration:
                     self._kept.append((s, (p.x, p.y)))
                     added += 1
                     self._cells.add((int(np.floor(p.x)), int(np.floor(p.y))))
+            if len(self.collector) > 2 * len(self._kept):  # between refits: stay bounded
+                self._rebuild_collector()
         self.counters["moments"] += 1
         self.counters["samples"] += added
         return added
@@ -111,6 +116,15 @@ class SelfCalibration:
     def refitting(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
+    def _rebuild_collector(self) -> None:
+        """The collector again from the kept window only (memory stays bounded); its counts of
+        rejected readings carry over. Call with the lock held."""
+        counters = self.collector.counters
+        self.collector = SampleCollector(self.site)
+        for sample, xy in self._kept:
+            self.collector.add(sample, xy)
+        self.collector.counters = counters  # the readings were counted when first added
+
     def maybe_refit(self) -> bool:
         """Start a background refit when due; returns whether one was started."""
         if self.refitting or not self.ready:
@@ -120,10 +134,7 @@ class SelfCalibration:
             return False
         self._last_refit = now
         with self._lock:
-            # Rebuild the collector from the kept window, so memory stays bounded.
-            self.collector = SampleCollector(self.site)
-            for sample, xy in self._kept:
-                self.collector.add(sample, xy)
+            self._rebuild_collector()
             samples = self.collector.samples()
         self._thread = threading.Thread(
             target=self._refit, args=(samples,), name="rgbw-selfcal", daemon=True

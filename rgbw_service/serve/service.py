@@ -26,7 +26,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rgbw_service.errors import PayloadError
+from rgbw_service.errors import InputError, PayloadError
 from rgbw_service.serve.latest import LatestSlot
 from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.site.model import Site
@@ -35,6 +35,9 @@ from rgbw_service.stream.fuser import DEFAULT_WAIT_MS, Fuser
 from rgbw_service.transport.publisher import Publisher
 from rgbw_service.wire import codec, keys
 from rgbw_service.wire.codec import FgFrame, PersonOut, RssSample
+
+DEFAULT_IDENTITY_TTL_MS = 3_600_000
+"""How long the identity state keeps a device after its last update (1 h)."""
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +66,8 @@ class Service:
     clock_ms : wall clock in UNIX ms (injectable for tests)
     on_output : called by the compute thread after each published frame (tests, demo view)
     selfcal : live self-calibration fed with every processed frame (None: off)
+    identity_ttl_ms : the identity state (``state/identity/<device>``) keeps a device this long
+        after its last update, ms (bounded when phones change their addresses)
     """
 
     def __init__(
@@ -78,7 +83,12 @@ class Service:
         clock_ms: Callable[[], int] = wall_ms,
         on_output: Callable[[FrameBundle, list[PersonOut], int], None] | None = None,
         selfcal: SelfCalibration | None = None,
+        identity_ttl_ms: int = DEFAULT_IDENTITY_TTL_MS,
     ) -> None:
+        if identity_ttl_ms <= 0:
+            raise InputError(
+                f"--identity-ttl-s: expected a positive time, got {identity_ttl_ms / 1000:g} s"
+            )
         self.site = site
         self.camera = site.camera(camera)
         self.engine = engine
@@ -98,7 +108,9 @@ class Service:
         self._engine_ms: deque[float] = deque(maxlen=2000)  # wall time per frame
         self._engine_cpu_ms: deque[float] = deque(maxlen=2000)  # the compute thread's CPU
         self._state_occupancy: bytes | None = None
-        self._state_identity: dict[str, bytes] = {}
+        self._state_identity: dict[str, tuple[int, bytes]] = {}  # device → (t, payload)
+        self.identity_ttl_ms = int(identity_ttl_ms)
+        self._swept = 0
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
         self._occupancy_key = keys.occupancy(site.site)
@@ -219,8 +231,14 @@ class Service:
                 ident[p.device] = data
         with self._lock:
             self._state_occupancy = occ
-            self._state_identity.update(ident)
+            self._state_identity.update((d, (frame.t, data)) for d, data in ident.items())
             self._latency_ms.append(now - frame.t)
+            if frame.t - self._swept >= 10_000:
+                self._swept = frame.t
+                horizon = frame.t - self.identity_ttl_ms
+                old = [d for d, (t, _) in self._state_identity.items() if t < horizon]
+                for d in old:
+                    del self._state_identity[d]
         self._inc("frames_published", 1)
         self._inc("identity_published", len(ident))
         if self.on_output is not None:
@@ -236,7 +254,7 @@ class Service:
             items = list(self._state_identity.items())
         return [
             (keys.state_identity(self.site.site, d), data)
-            for d, data in items
+            for d, (_, data) in items
             if device == "*" or d == device
         ]
 

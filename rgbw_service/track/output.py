@@ -61,18 +61,36 @@ class DeviceRelinker:
     Parameters
     ----------
     min_confidence : a device re-links a new track only with at least this posterior
+    forget_ms : a device not confidently assigned for this long no longer re-links, and is
+        forgotten (the state stays bounded when phones change their addresses), ms
+
+    Only the live tracks' ids are kept (tracker ids are never reused).
     """
 
-    def __init__(self, *, min_confidence: float = 0.8) -> None:
+    def __init__(self, *, min_confidence: float = 0.8, forget_ms: int = 600_000) -> None:
         self.min_confidence = float(min_confidence)
-        self._public: dict[int, int] = {}  # tracker id → public id
+        self.forget_ms = int(forget_ms)
+        self._public: dict[int, int] = {}  # live tracker id → public id
         self._device_owner: dict[str, int] = {}  # device → public id it was last seen with
+        self._device_t: dict[str, int] = {}  # device → when it was last confidently assigned
+        self._swept = 0
 
     def public(self, track: int) -> int:
         return self._public.get(track, track)
 
-    def step(self, tracks: Sequence[TrackState], assigned: Mapping[str, DeviceAssignment]) -> None:
+    def step(
+        self,
+        tracks: Sequence[TrackState],
+        assigned: Mapping[str, DeviceAssignment],
+        *,
+        t: int | None = None,
+    ) -> None:
+        """Re-link the frame's tracks; ``t`` (UNIX ms, default: the tracks' time) ages the
+        devices."""
         alive = {s.track for s in tracks}
+        if not alive.issuperset(self._public):
+            self._public = {k: v for k, v in self._public.items() if k in alive}
+        now = t if t is not None else max((s.t for s in tracks), default=None)
         taken = {self.public(tid) for tid in alive if tid in self._public}
         for dev, a in sorted(assigned.items()):
             if a.track is None or a.confidence < self.min_confidence:
@@ -85,6 +103,13 @@ class DeviceRelinker:
             elif new:
                 self._public[a.track] = a.track
             self._device_owner[dev] = self.public(a.track)
+            if now is not None:
+                self._device_t[dev] = now
+        if now is not None and now - self._swept >= 10_000:
+            self._swept = now
+            for dev in [d for d, seen in self._device_t.items() if now - seen > self.forget_ms]:
+                del self._device_t[dev]
+                self._device_owner.pop(dev, None)
 
 
 def person_records(

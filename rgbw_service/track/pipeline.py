@@ -146,17 +146,24 @@ class IdentityPipeline:
             for m in self.methods
             if m != "temporal"
         }
-        self.relinker = {m: DeviceRelinker() for m in self.methods}
+        forget = self.temporal.params.forget_ms
+        self.relinker = {m: DeviceRelinker(forget_ms=forget) for m in self.methods}
         self._last_sample: dict[str, int] = {}
+        self._swept = 0
 
     def fresh_devices(self, frame: FrameBundle) -> tuple[str, ...]:
-        """Devices with an RSS sample newer than any seen before (sorted)."""
+        """Devices with an RSS sample newer than any seen before (sorted). Devices silent
+        for the identity model's ``forget_ms`` are forgotten here too."""
         fresh = set()
         for s in frame.rss:
             if s.t > self._last_sample.get(s.device, -(2**62)):
                 fresh.add(s.device)
         for s in frame.rss:
             self._last_sample[s.device] = max(s.t, self._last_sample.get(s.device, s.t))
+        if frame.t - self._swept >= 10_000:
+            self._swept = frame.t
+            horizon = frame.t - self.temporal.params.forget_ms
+            self._last_sample = {d: t for d, t in self._last_sample.items() if t >= horizon}
         return tuple(sorted(fresh))
 
     def step(self, frame: FrameBundle, detections: np.ndarray) -> FrameResult:
@@ -179,7 +186,7 @@ class IdentityPipeline:
             assigned[m] = a.assign(obs, tracks)
         records: dict[str, list[PersonRecord]] = {}
         for m in self.methods:
-            self.relinker[m].step(tracks, assigned[m])
+            self.relinker[m].step(tracks, assigned[m], t=frame.t)
             records[m] = person_records(tracks, assigned[m], self.relinker[m])
         return FrameResult(frame.t, tuple(tracks), fresh, assigned, records)
 

@@ -107,6 +107,9 @@ class TemporalParams:
     active_ms : a device not heard for this long is dropped from the assignment, ms
     relink_ms : evidence on a tracklet that died is kept this long (for rebirth links), ms
     position_weight, position_sd, position_ms : β, σ_w (m) and the oldest usable wᵢ (ms)
+    forget_ms : a device not heard for this long is forgotten (its row is reused), ms: its
+        scores have decayed by e^(−forget_ms/τ) by then; bounds the state when phones change
+        their addresses
     """
 
     prior_offset_sd: float = 0.25
@@ -127,6 +130,7 @@ class TemporalParams:
     position_weight: float = 0.0
     position_sd: float = 1.0
     position_ms: int = 1500
+    forget_ms: int = 600_000
 
     def __post_init__(self) -> None:
         positive: tuple[str, ...] = ("prior_offset_sd", "prior_slope_sd", "noise_sd")
@@ -139,6 +143,10 @@ class TemporalParams:
         for name in ("outlier", "null_prior"):
             if not 0 < getattr(self, name) < 1:
                 raise InputError(f"{name}: expected a value in (0, 1), got {getattr(self, name)}")
+        if self.forget_ms < self.active_ms:
+            raise InputError(
+                f"forget_ms: expected ≥ active_ms ({self.active_ms}), got {self.forget_ms}"
+            )
 
 
 class TemporalIdentity:
@@ -185,6 +193,9 @@ class TemporalIdentity:
         self._m0 = np.tile([self._L, p.prior_slope], (n, 1))
         self._P0 = np.tile(np.diag([p.prior_offset_sd**2, p.prior_slope_sd**2]), (n, 1, 1))
         self._row: dict[str, int] = {}  # device → row
+        self._rows = 0  # rows ever used (the forgotten ones are in _free_rows)
+        self._free_rows: list[int] = []
+        self._swept = 0  # when forgotten devices were last looked for, UNIX ms
         self._col: dict[int, int] = {}  # tracklet → column
         self._free: list[int] = []  # columns of forgotten tracklets
         self._alloc(8, 16)
@@ -223,10 +234,29 @@ class TemporalIdentity:
     def _device_row(self, device: str) -> int:
         row = self._row.get(device)
         if row is None:
-            row = self._row[device] = len(self._row)
-            if row >= self._has.shape[0]:
-                self._alloc(2 * self._has.shape[0], self._has.shape[1])
+            if self._free_rows:
+                row = self._free_rows.pop()
+            else:
+                row, self._rows = self._rows, self._rows + 1
+                if row >= self._has.shape[0]:
+                    self._alloc(2 * self._has.shape[0], self._has.shape[1])
+            self._row[device] = row
+            self._has[row], self._score[row] = False, 0.0  # states a sweep may have left
         return row
+
+    def _forget_devices(self, t: int) -> None:
+        """Give back the rows of the devices not heard for ``forget_ms`` (every 10 s at most)."""
+        if t - self._swept < 10_000:
+            return
+        self._swept = t
+        for dev in [d for d, last in self._last.items() if t - last > self.params.forget_ms]:
+            row = self._row.pop(dev, None)
+            if row is not None:
+                self._has[row], self._score[row] = False, 0.0
+                self._free_rows.append(row)
+            del self._last[dev]
+            self._first.pop(dev, None)
+            self._pos.pop(dev, None)
 
     def _tracklet_col(self, tracklet: int) -> int:
         col = self._col.get(tracklet)
@@ -276,7 +306,7 @@ class TemporalIdentity:
     def _start_batch(self, started: Sequence[Tracklet]) -> None:
         p = self.params
         cost = {"continue": 0.0, "switch": p.switch_penalty, "rebirth": p.rebirth_penalty}
-        D, T = len(self._row), len(started)
+        D, T = self._rows, len(started)
         fresh_first = [not tl.links or tl.links[0].kind == "rebirth" for tl in started]
         C = max(len(tl.links) + f for tl, f in zip(started, fresh_first, strict=True))
         # candidate columns (0: no state, a fresh one) and penalties (+inf: no candidate)
@@ -319,6 +349,7 @@ class TemporalIdentity:
         """Add the evidence of new W observations at frame time ``t`` (UNIX ms)."""
         p = self.params
         self._now = max(self._now, t)
+        self._forget_devices(self._now)
         batch: list[tuple[int, list[Ring]]] = []
         for o in observations:
             self._first.setdefault(o.device, t)
