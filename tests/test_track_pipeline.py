@@ -130,3 +130,18 @@ def test_untracked_carriers_count_as_wrong(scene: tuple[Path, Path]) -> None:
         # a device is right only where its carrier is tracked: accuracy = coverage × the rest
         assert s["accuracy"] == pytest.approx(s["carrier_tracked"] * s["accuracy_when_tracked"])
         assert 0.0 < s["carrier_tracked"] <= 1.0
+
+
+def test_perfect_association_is_a_ceiling_of_temporal(scene: tuple[Path, Path]) -> None:
+    """Relabelling the tracks by their true person removes the tracker's swaps: with heavy
+    detection noise (tracks swap often) temporal gains; the relabelled ids never leak out."""
+    from rgbw_service.track.evaluate import perfect_association
+
+    rec_dir, model = scene
+    det = "noisy-truth:0.4:0.1"
+    run = run_recording(Recording(rec_dir), model=model, detector=det, seed=3)
+    real = identity_summary(run, "temporal")
+    ceiling = perfect_association(Recording(rec_dir), model=model, detector=det, seed=3)
+    assert ceiling["anchors"] == real["anchors"]
+    assert ceiling["accuracy"] > real["accuracy"]
+    assert 0.0 < ceiling["accuracy"] <= real["carrier_tracked"] + 1e-9

@@ -9,8 +9,9 @@ first heard) beside the paper's numbers, the share of pairs whose carrier is tra
 ceiling of every method: the others count as wrong), tracking MOTA / IDF1, how long a person
 keeps one track ("same track s": the mean run, and in brackets the duration-weighted mean; see
 ``track.evaluate.same_track_runs``), and with ``--plot`` the accuracy against observation
-time. ``--param NAME=VALUE`` overrides a parameter of ``temporal``. Seeds 1–9 and 500–503
-were used for tuning; the default seeds are never those.
+time. ``--param NAME=VALUE`` overrides a parameter of ``temporal``; ``--perfect-association``
+adds a diagnostic ceiling that reads the truth (``track.evaluate.perfect_association``).
+Seeds 1–9 and 500–503 were used for tuning; the default seeds are never those.
 
 A localizer's detections are cached per (recording, detector, model) in
 ``WORKDIR/detections`` (``--workdir``), so that identity experiments re-run in seconds; delete
@@ -37,6 +38,7 @@ from rgbw_service.track.evaluate import (
     identity_for,
     identity_summary,
     is_noisy_truth,
+    perfect_association,
     run_recording,
     same_track_runs,
     same_track_summary,
@@ -119,6 +121,17 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                     if cnt:
                         acc[i][0] += a * cnt
                         acc[i][1] += cnt
+            if args.perfect_association:
+                pa = perfect_association(
+                    Recording(rec_dir),
+                    model=model,
+                    detector=args.detector,
+                    seed=seed,
+                    cache_dir=workdir / "detections",
+                )
+                res["perfect_association"] = pa
+                agg.setdefault("pa.acc10", []).append(pa["accuracy_after_10s"] * pa["anchors"])
+                agg.setdefault("pa.anchors", []).append(pa["anchors"])
             res["mot"] = mot_scores((tf, r["temporal"]) for tf, r in run.frames)
             agg.setdefault("mota", []).append(res["mot"]["mota"])
             agg.setdefault("idf1", []).append(res["mot"]["idf1"])
@@ -131,6 +144,11 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         row["mota"] = sum(agg["mota"]) / len(agg["mota"])
         row["idf1"] = sum(agg["idf1"]) / len(agg["idf1"])
         row.update(same_track_summary(runs))
+        if args.perfect_association:
+            pairs = sum(agg["pa.anchors"])
+            row["perfect_association_after_10s"] = (
+                sum(agg["pa.acc10"]) / pairs if pairs else math.nan
+            )
         rows.append(row)
     curve_out = {
         m: {n: [c[0] / c[1] if c[1] else math.nan for c in v] for n, v in by_n.items()}
@@ -140,6 +158,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         "detector": args.detector,
         "params": dataclasses.asdict(params),
         "overrides": list(args.param),
+        "perfect_association": bool(args.perfect_association),
         "detector_note": "truth + noise, NOT a localizer" if is_noisy_truth(args.detector) else "",
         "preset": args.preset,
         "seeds": list(args.seeds),
@@ -155,8 +174,9 @@ def _print(out: dict[str, Any]) -> None:
     print(f"Table 3 — detector {out['detector']}{note}, {out['preset']}, seeds {out['seeds']}")
     if out["overrides"]:
         print(f"temporal parameters overridden: {', '.join(out['overrides'])}")
+    extra = " | perfect association≥10s (diagnostic)" if out["perfect_association"] else ""
     print("people | paper greedy | paper model | greedy | hungarian | temporal | temporal≥10s "
-          "| tracked | MOTA  | IDF1  | same track s")  # fmt: skip
+          "| tracked | MOTA  | IDF1  | same track s" + extra)  # fmt: skip
     for r in out["rows"]:
         pg, pm = PAPER_TABLE3.get(r["people"], (math.nan, math.nan))
         print(
@@ -165,6 +185,11 @@ def _print(out: dict[str, Any]) -> None:
             f"| {100 * r['temporal_accuracy_after_10s']:11.1f}% "
             f"| {100 * r['temporal_carrier_tracked']:6.1f}% | {r['mota']:.3f} "
             f"| {r['idf1']:.3f} | {r['same_track_s']:4.1f} ({r['same_track_weighted_s']:.1f})"
+            + (
+                f" | {100 * r['perfect_association_after_10s']:.1f}%"
+                if "perfect_association_after_10s" in r
+                else ""
+            )
         )
 
 
@@ -203,6 +228,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calib-seconds", type=float, default=120.0)
     p.add_argument("--workdir", type=Path, default=None, help="keep recordings here")
     p.add_argument("--allow-tuning-seeds", action="store_true")
+    p.add_argument(
+        "--perfect-association",
+        action="store_true",
+        help="also score temporal on the tracks relabelled by the truth person each is matched "
+        "to: a diagnostic ceiling (reads the truth, not a method), what identity would reach "
+        "if the tracker never swapped people",
+    )
     p.add_argument(
         "--param",
         action="append",

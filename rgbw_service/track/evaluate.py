@@ -32,6 +32,7 @@ from rgbw_service.track.pipeline import (
     IdentityRun,
     Method,
     TrackerConfig,
+    match_tracks,
     recording_frames,
     run_identity,
 )
@@ -291,3 +292,79 @@ def same_track_summary(runs: Sequence[float]) -> dict[str, float]:
         "same_track_s": float(d.mean()) if d.size else nan,
         "same_track_weighted_s": float(np.sum(d**2) / total) if total > 0 else nan,
     }
+
+
+PERFECT_ID = 1_000_000
+"""Relabelled tracks get ``PERFECT_ID + person`` (tracker ids stay far below it)."""
+
+
+def perfect_association(
+    recording: Recording,
+    *,
+    model: Path,
+    detector: str = "cascade",
+    seed: int = 0,
+    cache_dir: Path | None = None,
+) -> dict[str, Any]:
+    """A diagnostic ceiling, **not a method** (it reads the truth): ``temporal`` (clean
+    parameters) on the tracker's tracks relabelled by the truth person each one is matched to
+    (within 1 m; unmatched tracks are dropped), i.e. what identity would score if the tracker
+    never swapped people, with the detector's positions and misses as they are.
+
+    Returns ``{"accuracy", "accuracy_after_10s", "anchors"}``."""
+    from rgbw_service.radio.model import load_model
+    from rgbw_service.radio.pipeline import WPipeline
+    from rgbw_service.track.tracklets import TrackletEvents
+
+    site = recording.site
+    if not recording.has_truth:
+        raise InputError(f"{recording.directory}: the identity task needs truth.csv")
+    if is_noisy_truth(detector):
+        noisy = noisy_truth(detector, seed=seed)
+        by_t: dict[int, np.ndarray] | None = None
+    else:
+        by_t = localize_recording(recording, detector=detector, model=model, cache_dir=cache_dir)
+    pipe = IdentityPipeline(
+        site,
+        WPipeline(site, load_model(model, site)),
+        params=CLEAN_IDENTITY,
+        tracker=tracking_for(detector).build(),
+    )
+    carrier: dict[str, int] = {}
+    first: dict[str, int] = {}
+    anchors: list[AnchorAssignment] = []
+    none = TrackletEvents()
+    for fb, tf in recording_frames(recording):
+        for p, d in zip(tf.person, tf.device, strict=True):
+            if d is not None:
+                carrier.setdefault(d, int(p))
+        det = noisy(fb, tf) if by_t is None else by_t[fb.t]
+        tracks = pipe.tracker.update(fb.t, det)
+        owner = match_tracks(tracks, tf)
+        ids = {k: PERFECT_ID + p for k, p in owner.items()}
+        mine = [
+            dataclasses.replace(s, track=ids[s.track], tracklet=ids[s.track])
+            for s in tracks
+            if s.track in ids
+        ]
+        fresh = pipe.fresh_devices(fb)
+        for d in fresh:
+            first.setdefault(d, fb.t)
+        keep = set(fresh)
+        pipe.temporal.on_tracklets(none)  # one chain per person: nothing starts or ends
+        pipe.temporal.observe(
+            fb.t, [o for o in pipe.w.process(fb).devices if o.device in keep], mine
+        )
+        got = pipe.temporal.assign(fb.t, mine)
+        anchors.append(
+            AnchorAssignment(
+                t=fb.t,
+                devices=fresh,
+                assigned={
+                    d: None if a.track is None else a.track - PERFECT_ID for d, a in got.items()
+                },
+            )
+        )
+    acc, pairs = assignment_accuracy(anchors, carrier)
+    acc10, _ = assignment_accuracy(anchors, carrier, first_heard=first, after_ms=AFTER_MS)
+    return {"accuracy": acc, "accuracy_after_10s": acc10, "anchors": pairs}
