@@ -48,3 +48,44 @@ def test_same_track_runs_end_at_a_change_a_gap_and_the_end() -> None:
     assert sorted(same_track_runs(run)) == [0.1, 0.2, 0.2, 0.2]
     s = same_track_summary([1.0, 3.0])
     assert s["same_track_s"] == 2.0 and s["same_track_weighted_s"] == 2.5
+
+
+def test_confidence_calibration_bins_and_counts() -> None:
+    from rgbw_service.evaluation.identity import AnchorAssignment, confidence_calibration
+
+    carrier = {"a": 1, "b": 2}
+    anchors = [
+        AnchorAssignment(0, ("a", "b"), {"a": 1, "b": 1}, {"a": 0.9, "b": 0.9}),
+        AnchorAssignment(100, ("a", "b"), {"a": 1, "b": None}, {"a": 0.15, "b": 0.15}),
+        AnchorAssignment(200, ("a",), {"a": 1}),  # no confidence: not counted
+    ]
+    mean, ece, n = confidence_calibration(anchors, carrier)
+    assert n == 4 and mean == pytest.approx(0.525)
+    # bin 0.9: half right, |0.5 − 0.9|; bin 0.1: half right, |0.5 − 0.15|
+    assert ece == pytest.approx(0.5 * 0.4 + 0.5 * 0.35)
+    assert confidence_calibration([], carrier)[2] == 0
+
+
+def test_temperature_scales_the_confidence_but_not_the_answer() -> None:
+    import numpy as np
+    from track_fakes import ANTENNAS, observation
+
+    from rgbw_service.track.identity import TemporalIdentity
+    from rgbw_service.track.identity.temporal import TemporalParams
+    from rgbw_service.track.tracker import TrackState
+
+    def track(tid: int, xy: tuple[float, float]) -> TrackState:
+        return TrackState(0, tid, tid, np.array(xy), np.zeros(2), np.eye(2) * 0.01, True, 1, 0.2)
+
+    tracks = [track(0, (2.0, 2.0)), track(1, (6.0, 6.0))]
+    out = {}
+    for temp in (0.25, 1.0, 4.0):
+        rng = np.random.default_rng(0)
+        model = TemporalIdentity(ANTENNAS, 5.66, TemporalParams(confidence_temperature=temp))
+        for k in range(20):
+            model.observe(200 * k, [observation("d", np.array([6.0, 6.0]), rng)], tracks)
+        out[temp] = model.assign(3800, tracks)["d"]
+    assert {a.track for a in out.values()} == {1}
+    assert out[0.25].confidence > out[1.0].confidence > out[4.0].confidence > 0
+    with pytest.raises(InputError, match="confidence_temperature"):
+        TemporalParams(confidence_temperature=0)

@@ -83,8 +83,12 @@ def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixt
         "accuracy_after_10s",
         "carrier_tracked",
         "accuracy_when_tracked",
+        "mean_confidence_after_10s",
+        "calibration_error_after_10s",
     }
     assert out["method"] == "hungarian"
+    # the anchor methods report confidence 1 for every answer
+    assert out["mean_confidence_after_10s"] in (1.0, None)
 
 
 def test_eval_identity_rejects_unknown_method(scene: tuple[Path, Path]) -> None:

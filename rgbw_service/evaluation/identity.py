@@ -12,17 +12,21 @@ heard at the anchor, not only over the ones a method chose to assign.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import numpy as np
 
 
 @dataclass(frozen=True)
 class AnchorAssignment:
     """One anchor point: ``t`` (UNIX ms), the devices heard, and a method's assignment
-    device → person id (a device may be missing from ``assigned`` or map to None)."""
+    device → person id (a device may be missing from ``assigned`` or map to None), with the
+    confidence the method gave each answer (``confidence``, when it reports one)."""
 
     t: int
     devices: tuple[str, ...]
     assigned: Mapping[str, int | None]
+    confidence: Mapping[str, float] = field(default_factory=dict)
 
 
 def assignment_accuracy(
@@ -51,3 +55,38 @@ def assignment_accuracy(
             total += 1
             good += int(a.assigned.get(dev) == carrier[dev])
     return (good / total if total else float("nan")), total
+
+
+def confidence_calibration(
+    anchors: Iterable[AnchorAssignment],
+    carrier: Mapping[str, int],
+    *,
+    first_heard: Mapping[str, int] | None = None,
+    after_ms: int = 0,
+    bins: int = 10,
+) -> tuple[float, float, int]:
+    """How well the reported confidences match how often the answers are right.
+
+    Over the scored (device, anchor) pairs that have a confidence: the mean confidence, the
+    expected calibration error ECE = Σ_b (n_b / n) |accuracy_b − mean confidence_b| over
+    ``bins`` equal bins of [0, 1], and the number of pairs (nan, nan, 0 without any).
+    """
+    conf: list[float] = []
+    right: list[bool] = []
+    for a in anchors:
+        for dev in a.devices:
+            if dev not in carrier or dev not in a.confidence:
+                continue
+            if first_heard is not None and a.t - first_heard.get(dev, a.t) < after_ms:
+                continue
+            conf.append(a.confidence[dev])
+            right.append(a.assigned.get(dev) == carrier[dev])
+    if not conf:
+        return float("nan"), float("nan"), 0
+    c, r = np.asarray(conf, dtype=float), np.asarray(right, dtype=float)
+    which = np.minimum((c * bins).astype(int), bins - 1)
+    ece = 0.0
+    for b in np.unique(which):
+        m = which == b
+        ece += m.sum() / len(c) * abs(r[m].mean() - c[m].mean())
+    return float(c.mean()), float(ece), len(c)

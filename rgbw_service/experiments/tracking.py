@@ -114,6 +114,10 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                 res[m] = s
                 for k in ("accuracy", "accuracy_after_10s", "carrier_tracked"):
                     agg.setdefault(f"{m}.{k}", []).append(s[k] * s["anchors"])
+                for k in ("mean_confidence_after_10s", "calibration_error_after_10s"):
+                    if math.isfinite(s[k]):  # weighted like the pairs (a mean over seeds)
+                        agg.setdefault(f"{m}.{k}", []).append(s[k] * s["anchors"])
+                        agg.setdefault(f"{m}.{k}.anchors", []).append(s["anchors"])
                 agg.setdefault(f"{m}.anchors", []).append(s["anchors"])
                 curve = accuracy_curve(run.anchors[m], run)
                 acc = curves[m].setdefault(n, [[0.0, 0.0] for _ in curve])
@@ -141,6 +145,9 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             pairs = sum(agg[f"{m}.anchors"])
             for k in ("accuracy", "accuracy_after_10s", "carrier_tracked"):
                 row[f"{m}_{k}"] = sum(agg[f"{m}.{k}"]) / pairs if pairs else math.nan
+            for k in ("mean_confidence_after_10s", "calibration_error_after_10s"):
+                n_k = sum(agg.get(f"{m}.{k}.anchors", []))
+                row[f"{m}_{k}"] = sum(agg.get(f"{m}.{k}", [])) / n_k if n_k else math.nan
         row["mota"] = sum(agg["mota"]) / len(agg["mota"])
         row["idf1"] = sum(agg["idf1"]) / len(agg["idf1"])
         row.update(same_track_summary(runs))
@@ -176,7 +183,7 @@ def _print(out: dict[str, Any]) -> None:
         print(f"temporal parameters overridden: {', '.join(out['overrides'])}")
     extra = " | perfect association≥10s (diagnostic)" if out["perfect_association"] else ""
     print("people | paper greedy | paper model | greedy | hungarian | temporal | temporal≥10s "
-          "| tracked | MOTA  | IDF1  | same track s" + extra)  # fmt: skip
+          "| tracked | MOTA  | IDF1  | same track s | conf (ECE)" + extra)  # fmt: skip
     for r in out["rows"]:
         pg, pm = PAPER_TABLE3.get(r["people"], (math.nan, math.nan))
         print(
@@ -184,7 +191,9 @@ def _print(out: dict[str, Any]) -> None:
             f"| {100 * r['hungarian_accuracy']:8.1f}% | {100 * r['temporal_accuracy']:7.1f}% "
             f"| {100 * r['temporal_accuracy_after_10s']:11.1f}% "
             f"| {100 * r['temporal_carrier_tracked']:6.1f}% | {r['mota']:.3f} "
-            f"| {r['idf1']:.3f} | {r['same_track_s']:4.1f} ({r['same_track_weighted_s']:.1f})"
+            f"| {r['idf1']:.3f} | {r['same_track_s']:4.1f} ({r['same_track_weighted_s']:.1f}) "
+            f"| {r['temporal_mean_confidence_after_10s']:.2f} "
+            f"({r['temporal_calibration_error_after_10s']:.2f})"
             + (
                 f" | {100 * r['perfect_association_after_10s']:.1f}%"
                 if "perfect_association_after_10s" in r

@@ -19,7 +19,11 @@ from typing import Any
 import numpy as np
 
 from rgbw_service.errors import InputError
-from rgbw_service.evaluation.identity import AnchorAssignment, assignment_accuracy
+from rgbw_service.evaluation.identity import (
+    AnchorAssignment,
+    assignment_accuracy,
+    confidence_calibration,
+)
 from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.stream.frames import FrameBundle
 from rgbw_service.track.identity.temporal import TemporalParams
@@ -228,6 +232,9 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
     acc10, _ = assignment_accuracy(
         anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
     )
+    conf10, ece10, _ = confidence_calibration(
+        anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
+    )
     return {
         "method": method,
         "devices": len(run.first_heard),
@@ -235,6 +242,8 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
         "accuracy": acc,
         "accuracy_after_10s": acc10,
         **tracked_summary(run, method),
+        "mean_confidence_after_10s": conf10,
+        "calibration_error_after_10s": ece10,
     }
 
 

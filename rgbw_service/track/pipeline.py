@@ -73,13 +73,24 @@ CLEAN_TRACKING = TrackerConfig()
 LOCALIZER_TRACKING = TrackerConfig(q=0.5, r=0.35)
 """For a real localizer's detections (errors ≈ 0.3–0.5 m; tuned on seeds 500–501)."""
 
-CLEAN_IDENTITY = TemporalParams()
-"""``temporal`` parameters for clean tracks (noisy truth): the defaults."""
-LOCALIZER_IDENTITY = TemporalParams(position_weight=3.0, rebirth_penalty=4.0)
+CLEAN_IDENTITY = TemporalParams(confidence_temperature=0.125)
+"""``temporal`` parameters for clean tracks (noisy truth): the defaults, with the confidence
+sharpened (T = 1/8, chosen on seeds 500–503 at 12 people for the smallest calibration error):
+untempered it said 0.26 on average where 91 % of the answers were right."""
+LOCALIZER_IDENTITY = TemporalParams(
+    position_weight=3.0, rebirth_penalty=4.0, confidence_temperature=4.0
+)
 """``temporal`` parameters for a real localizer's tracks, which hop between people every
 second or two: the chain evidence is impure, so the device's current W position counts too
 (β = 3), and a rebirth link costs more (tuned on seeds 500–503, 2, 6 and 12 people, with the
-cascade's detections)."""
+cascade's detections). The confidence is tempered (T = 4, chosen on seeds 500–503 at 12 people
+for the smallest calibration error): untempered, it said 0.36 on average where 17 % of the
+answers were right."""
+
+
+RELINK_CONFIDENCE = 0.99
+"""A device passes a dead track's public id to a new track only this sure (calibrated
+confidences; on seeds 500–503 with noisy truth, IDF1 0.974 at 0.99 against 0.970 at 0.8)."""
 
 
 class WFrame(Protocol):
@@ -147,7 +158,10 @@ class IdentityPipeline:
             if m != "temporal"
         }
         forget = self.temporal.params.forget_ms
-        self.relinker = {m: DeviceRelinker(forget_ms=forget) for m in self.methods}
+        self.relinker = {
+            m: DeviceRelinker(min_confidence=RELINK_CONFIDENCE, forget_ms=forget)
+            for m in self.methods
+        }
         self._last_sample: dict[str, int] = {}
         self._swept = 0
 
@@ -272,6 +286,7 @@ def run_identity(
                         dev: (None if x.track is None else owner.get(x.track))
                         for dev, x in a.items()
                     },
+                    confidence={dev: x.confidence for dev, x in a.items()},
                 )
             )
         if keep_frames:

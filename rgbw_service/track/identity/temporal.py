@@ -52,7 +52,8 @@ Where the device is now (``position_weight`` β > 0)
               - \log \tfrac1J \textstyle\sum_{j'} \mathcal N(t_{j'}; w_i, \sigma_w^2 I)\right]
 
 Assignment (on M; M = S when β = 0)
-    P(j | i) ∝ (1 − π₀)/J · e^{S_ij} and P(∅ | i) ∝ π₀ (carrier not tracked). The joint answer
+    P(j | i) ∝ (1 − π₀)/J · e^{M_ij / T} and P(∅ | i) ∝ π₀ (carrier not tracked), the reported
+    confidence; T calibrates it (1 for clean tracks, fitted for a localizer's). The joint answer
     maximises Σ S_ij over assignments where a track takes at most two devices (the second pays
     c₂: one person may carry two phones) and a device may stay unassigned at a reward of m₀;
     ``linear_sum_assignment`` solves it exactly.
@@ -107,6 +108,8 @@ class TemporalParams:
     active_ms : a device not heard for this long is dropped from the assignment, ms
     relink_ms : evidence on a tracklet that died is kept this long (for rebirth links), ms
     position_weight, position_sd, position_ms : β, σ_w (m) and the oldest usable wᵢ (ms)
+    confidence_temperature : T, the reported confidence is the posterior of M / T (T > 1
+        flattens it; the assignment itself uses M): a calibration of the confidence
     forget_ms : a device not heard for this long is forgotten (its row is reused), ms: its
         scores have decayed by e^(−forget_ms/τ) by then; bounds the state when phones change
         their addresses
@@ -130,11 +133,12 @@ class TemporalParams:
     position_weight: float = 0.0
     position_sd: float = 1.0
     position_ms: int = 1500
+    confidence_temperature: float = 1.0
     forget_ms: int = 600_000
 
     def __post_init__(self) -> None:
         positive: tuple[str, ...] = ("prior_offset_sd", "prior_slope_sd", "noise_sd")
-        positive += ("evidence_weight", "memory_s", "position_sd")
+        positive += ("evidence_weight", "memory_s", "position_sd", "confidence_temperature")
         if self.position_weight < 0:
             raise InputError(f"position_weight: expected ≥ 0, got {self.position_weight}")
         for name in positive:
@@ -447,8 +451,10 @@ class TemporalIdentity:
         return np.where(ok, self._score[R, C], 0.0).reshape(len(devices), len(tracks))
 
     def _posterior(self, M: np.ndarray) -> np.ndarray:
+        """P(j | i) ∝ (1 − π₀)/J · e^{M_ij / T}, P(∅ | i) ∝ π₀; (D, J + 1)."""
         p0 = self.params.null_prior
         J = max(M.shape[1], 1)
+        M = M / self.params.confidence_temperature
         logits = np.hstack([M + np.log((1 - p0) / J), np.full((M.shape[0], 1), np.log(p0))])
         return np.asarray(np.exp(logits - logsumexp(logits, axis=1, keepdims=True)))
 
