@@ -15,8 +15,11 @@ def test_cpu_of_this_process_and_its_threads() -> None:
     total = cpu_seconds(os.getpid())
     by_name = thread_cpu(os.getpid())
     assert total >= 0.05 and by_name and all(v >= 0 for v in by_name.values())
-    # the threads' sum is the process's total, to the clock tick
-    assert abs(sum(by_name.values()) - total) <= 0.05 + len(by_name) / os.sysconf("SC_CLK_TCK")
+    # the live threads' sum is at most the process's total, to the clock tick (threads that
+    # ended, e.g. earlier tests' Zenoh runtimes, count in the total only), and holds the
+    # 50 ms this thread just spent
+    tick = len(by_name) / os.sysconf("SC_CLK_TCK")
+    assert 0.05 - tick <= sum(by_name.values()) <= total + tick
 
 
 def test_a_process_that_is_gone_gives_nan_and_nothing() -> None:
