@@ -200,3 +200,23 @@ def test_identity_state_forgets_devices_after_the_ttl() -> None:
     assert len(kept) <= 30 + 10 + 1
     with pytest.raises(InputError, match="--identity-ttl-s: expected a positive time"):
         Service(site, NoEngine(), MemoryPublisher(), identity_ttl_ms=0)
+
+
+def test_serve_cli_passes_the_identity_ttl(tmp_path: Path) -> None:
+    """``rgbw serve --identity-ttl-s`` reaches the service; a bad value is refused by name."""
+    import pytest
+
+    from rgbw_service.cli.main import build_parser
+    from rgbw_service.cli.serve import build_service
+    from rgbw_service.errors import InputError
+
+    write_scene(tmp_path, frames=2)
+    base = ["serve", "--site", str(tmp_path / "site.json"), "--method", "trilateration"]
+    base += ["--identity", "none", "--no-warm-up", "--no-self-calibration"]
+    args = build_parser().parse_args([*base, "--identity-ttl-s", "90"])
+    assert build_service(args, MemoryPublisher()).identity_ttl_ms == 90_000
+    default = build_service(build_parser().parse_args(base), MemoryPublisher())
+    assert default.identity_ttl_ms == 3_600_000
+    with pytest.raises(InputError, match="--identity-ttl-s: expected a positive time, got -1 s"):
+        bad = build_parser().parse_args([*base, "--identity-ttl-s", "-1"])
+        build_service(bad, MemoryPublisher())
