@@ -11,7 +11,7 @@ heard at the anchor, not only over the ones a method chose to assign.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,15 +46,28 @@ def assignment_accuracy(
         least ``after_ms`` after that moment count (``accuracy_after_10s`` uses 10 000)
     """
     good = total = 0
+    for a, dev in scored_pairs(anchors, carrier, first_heard=first_heard, after_ms=after_ms):
+        total += 1
+        good += int(a.assigned.get(dev) == carrier[dev])
+    return (good / total if total else float("nan")), total
+
+
+def scored_pairs(
+    anchors: Iterable[AnchorAssignment],
+    carrier: Mapping[str, int],
+    *,
+    first_heard: Mapping[str, int] | None = None,
+    after_ms: int = 0,
+) -> Iterator[tuple[AnchorAssignment, str]]:
+    """The (anchor, device) pairs the metrics count: devices with a known carrier, heard at
+    least ``after_ms`` before the anchor (when ``first_heard`` is given)."""
     for a in anchors:
         for dev in a.devices:
             if dev not in carrier:
                 continue
             if first_heard is not None and a.t - first_heard.get(dev, a.t) < after_ms:
                 continue
-            total += 1
-            good += int(a.assigned.get(dev) == carrier[dev])
-    return (good / total if total else float("nan")), total
+            yield a, dev
 
 
 def confidence_calibration(
@@ -73,12 +86,8 @@ def confidence_calibration(
     """
     conf: list[float] = []
     right: list[bool] = []
-    for a in anchors:
-        for dev in a.devices:
-            if dev not in carrier or dev not in a.confidence:
-                continue
-            if first_heard is not None and a.t - first_heard.get(dev, a.t) < after_ms:
-                continue
+    for a, dev in scored_pairs(anchors, carrier, first_heard=first_heard, after_ms=after_ms):
+        if dev in a.confidence:
             conf.append(a.confidence[dev])
             right.append(a.assigned.get(dev) == carrier[dev])
     if not conf:

@@ -87,7 +87,7 @@ def with_overrides(params: TemporalParams, items: Sequence[str]) -> TemporalPara
                 f"--param: expected NAME=VALUE with NAME one of {', '.join(sorted(fields))}, "
                 f"got {item!r}"
             )
-        kind = int if isinstance(getattr(params, name), int) else float
+        kind = int if fields[name].type in ("int", int) else float  # the declared type
         try:
             changes[name] = kind(text)
         except ValueError:
