@@ -11,6 +11,10 @@ keeps one track ("same track s": the mean run, and in brackets the duration-weig
 ``track.evaluate.same_track_runs``), and with ``--plot`` the accuracy against observation
 time. ``--param NAME=VALUE`` overrides a parameter of ``temporal``; ``--perfect-association``
 adds a diagnostic ceiling that reads the truth (``track.evaluate.perfect_association``).
+``--crowd NAME=VALUE`` overrides a field of the preset's crowd model (``sim.config.CrowdParams``)
+for the scenes, not for the calibration walks; every row reports how crowded its scenes were
+(nearest-neighbour spacing and walking speed of the truth people, ``evaluation.crowd``), to
+set beside the paper's "1 to 2 meters away from each other" (§6.3).
 Seeds 1–9 and 500–503 were used for tuning; the default seeds are never those.
 
 A localizer's detections are cached per (recording, detector, model) in
@@ -30,7 +34,8 @@ from pathlib import Path
 from typing import Any
 
 from rgbw_service.cli import plugins
-from rgbw_service.recording.reader import Recording
+from rgbw_service.errors import InputError
+from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.track.evaluate import (
     CURVE_EDGES_S,
     NOISY_TRUTH,
@@ -42,6 +47,7 @@ from rgbw_service.track.evaluate import (
     run_recording,
     same_track_runs,
     same_track_summary,
+    split_override,
     with_overrides,
 )
 from rgbw_service.track.metrics import mot_scores
@@ -74,13 +80,45 @@ def _model(workdir: Path, seed: int, seconds: float, preset: str) -> Path:
     return path
 
 
+def crowd_overrides(preset: str, items: list[str]) -> dict[str, float]:
+    """``--crowd NAME=VALUE`` items as a dict, each checked against the preset's
+    ``CrowdParams`` (the field's name and range); the error names the field."""
+    from pydantic import ValidationError
+
+    from rgbw_service.sim.config import CrowdParams, SimConfig
+
+    fields = sorted(CrowdParams.model_fields)
+    out: dict[str, float] = {}
+    for item in items:
+        name, text = split_override("--crowd", item, fields)
+        try:
+            out[name] = float(text)
+        except ValueError:
+            raise InputError(f"--crowd {name}: expected a number, got {text!r}") from None
+    base = SimConfig.model_validate({"preset": preset}).crowd.model_dump()
+    try:
+        CrowdParams.model_validate({**base, **out})
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(x) for x in err["loc"]) or "crowd"
+        raise InputError(f"--crowd {where}: {err['msg']}") from None
+    return out
+
+
+def _scene_name(preset: str, n: int, seed: int, seconds: float, crowd: dict[str, float]) -> str:
+    tag = "".join(f"-{k}{v:g}" for k, v in sorted(crowd.items()))
+    return f"scene-{preset}-{n}-{seed}-{seconds:g}s{tag}"
+
+
 def run_table3(args: argparse.Namespace) -> dict[str, Any]:
+    from rgbw_service.evaluation.crowd import crowd_stats
     from rgbw_service.sim import SimConfig, simulate
 
     bad = TUNING_SEEDS & set(args.seeds)
     if bad and not args.allow_tuning_seeds:
         raise SystemExit(f"seeds {sorted(bad)} were used for tuning; pass --allow-tuning-seeds")
     params = with_overrides(identity_for(args.detector), args.param)
+    crowd = crowd_overrides(args.preset, args.crowd)
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="rgbw-table3-"))
     workdir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
@@ -89,14 +127,19 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         agg: dict[str, list[float]] = {}
         runs: list[float] = []
         per_seed = []
+        scenes: list[list[TruthFrame]] = []
         for seed in args.seeds:
             model = _model(workdir, args.calib_offset + seed, args.calib_seconds, args.preset)
-            cfg = SimConfig.model_validate(
-                {"preset": args.preset, "people": n, "seed": seed, "seconds": args.seconds}
-            )
-            rec_dir = workdir / f"scene-{args.preset}-{n}-{seed}-{args.seconds:g}s"
+            scene: dict[str, Any] = {"preset": args.preset, "people": n, "seed": seed}
+            scene["seconds"] = args.seconds
+            if crowd:
+                base = SimConfig.model_validate({"preset": args.preset}).crowd.model_dump()
+                scene["crowd"] = {**base, **crowd}
+            cfg = SimConfig.model_validate(scene)
+            rec_dir = workdir / _scene_name(args.preset, n, seed, args.seconds, crowd)
             if not rec_dir.exists():
                 simulate(cfg, rec_dir)
+            scenes.append(list(Recording(rec_dir).truth_frames()))
             run = run_recording(
                 Recording(rec_dir),
                 model=model,
@@ -148,6 +191,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             for k in ("mean_confidence_after_10s", "calibration_error_after_10s"):
                 n_k = sum(agg.get(f"{m}.{k}.anchors", []))
                 row[f"{m}_{k}"] = sum(agg.get(f"{m}.{k}", [])) / n_k if n_k else math.nan
+        row["crowd"] = dataclasses.asdict(crowd_stats(scenes))
         row["mota"] = sum(agg["mota"]) / len(agg["mota"])
         row["idf1"] = sum(agg["idf1"]) / len(agg["idf1"])
         row.update(same_track_summary(runs))
@@ -165,6 +209,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         "detector": args.detector,
         "params": dataclasses.asdict(params),
         "overrides": list(args.param),
+        "crowd_overrides": crowd,
         "perfect_association": bool(args.perfect_association),
         "detector_note": "truth + noise, NOT a localizer" if is_noisy_truth(args.detector) else "",
         "preset": args.preset,
@@ -181,9 +226,13 @@ def _print(out: dict[str, Any]) -> None:
     print(f"Table 3 — detector {out['detector']}{note}, {out['preset']}, seeds {out['seeds']}")
     if out["overrides"]:
         print(f"temporal parameters overridden: {', '.join(out['overrides'])}")
+    if out["crowd_overrides"]:
+        crowd = ", ".join(f"{k}={v:g}" for k, v in sorted(out["crowd_overrides"].items()))
+        print(f"crowd model overridden: {crowd}")
     extra = " | perfect association≥10s (diagnostic)" if out["perfect_association"] else ""
     print("people | paper greedy | paper model | greedy | hungarian | temporal | temporal≥10s "
-          "| tracked | MOTA  | IDF1  | same track s | conf (ECE)" + extra)  # fmt: skip
+          "| tracked | MOTA  | IDF1  | same track s | conf (ECE) | spacing m | speed m/s"
+          + extra)  # fmt: skip
     for r in out["rows"]:
         pg, pm = PAPER_TABLE3.get(r["people"], (math.nan, math.nan))
         print(
@@ -193,7 +242,9 @@ def _print(out: dict[str, Any]) -> None:
             f"| {100 * r['temporal_carrier_tracked']:6.1f}% | {r['mota']:.3f} "
             f"| {r['idf1']:.3f} | {r['same_track_s']:4.1f} ({r['same_track_weighted_s']:.1f}) "
             f"| {r['temporal_mean_confidence_after_10s']:.2f} "
-            f"({r['temporal_calibration_error_after_10s']:.2f})"
+            f"({r['temporal_calibration_error_after_10s']:.2f}) "
+            f"| {r['crowd']['spacing_median']:.2f} ({r['crowd']['spacing_p10']:.2f}–"
+            f"{r['crowd']['spacing_p90']:.2f}) | {r['crowd']['moving_speed_median']:.2f}"
             + (
                 f" | {100 * r['perfect_association_after_10s']:.1f}%"
                 if "perfect_association_after_10s" in r
@@ -251,6 +302,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="NAME=VALUE",
         help="override a parameter of temporal (repeatable; e.g. memory_s=5; default: the "
         "detector's, LOCALIZER_IDENTITY or CLEAN_IDENTITY)",
+    )
+    p.add_argument(
+        "--crowd",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a field of the preset's crowd model for the scenes (repeatable; e.g. "
+        "repulse_a=6; see docs/simulator.md)",
     )
     p.add_argument("--plot", type=Path, default=None, help="write the accuracy-vs-time plot")
     p.add_argument("--json", action="store_true", help="print JSON")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
@@ -75,18 +75,23 @@ def identity_for(detector: str) -> TemporalParams:
     return CLEAN_IDENTITY if is_noisy_truth(detector) else LOCALIZER_IDENTITY
 
 
+def split_override(flag: str, item: str, names: Collection[str]) -> tuple[str, str]:
+    """``NAME=VALUE`` → (NAME, VALUE text), NAME one of ``names``; the error names ``flag``."""
+    name, sep, text = item.partition("=")
+    name = name.strip()
+    if not sep or name not in names:
+        raise InputError(
+            f"{flag}: expected NAME=VALUE with NAME one of {', '.join(sorted(names))}, got {item!r}"
+        )
+    return name, text
+
+
 def with_overrides(params: TemporalParams, items: Sequence[str]) -> TemporalParams:
     """``params`` with ``NAME=VALUE`` overrides (``--param``), each checked by name and type."""
     fields = {f.name: f for f in dataclasses.fields(TemporalParams)}
     changes: dict[str, Any] = {}
     for item in items:
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or name not in fields:
-            raise InputError(
-                f"--param: expected NAME=VALUE with NAME one of {', '.join(sorted(fields))}, "
-                f"got {item!r}"
-            )
+        name, text = split_override("--param", item, fields)
         kind = int if fields[name].type in ("int", int) else float  # the declared type
         try:
             changes[name] = kind(text)

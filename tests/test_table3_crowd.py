@@ -1,0 +1,76 @@
+"""``rgbw experiment table3 --crowd NAME=VALUE`` and the crowd statistics of its rows."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from rgbw_service.errors import InputError
+from rgbw_service.evaluation.crowd import crowd_stats
+from rgbw_service.experiments.tracking import add_arguments, crowd_overrides, run_table3
+from rgbw_service.recording.reader import TruthFrame
+
+
+def _frame(t: int, people: list[int], xy: list[tuple[float, float]]) -> TruthFrame:
+    return TruthFrame(t, np.array(people), np.array(xy, dtype=float), (None,) * len(people))
+
+
+def test_spacing_and_speed_of_known_frames() -> None:
+    # three people on a line 1 m and 2 m apart; person 0 carries two phones (listed twice)
+    # and walks at 1 m/s along y, the others stand
+    a = [_frame(0, [0, 0, 1, 2], [(0, 0), (0, 0), (1, 0), (3, 0)])]
+    a.append(_frame(100, [0, 0, 1, 2], [(0, 0.1), (0, 0.1), (1, 0), (3, 0)]))
+    s = crowd_stats([a])
+    assert s.spacings == 6  # one per person and frame: the second phone adds nothing
+    assert s.spacing_median == pytest.approx(1.0, abs=0.01)
+    assert s.spacing_p90 == pytest.approx(2.0, abs=0.01)
+    assert s.speeds == 3 and s.moving_speed_median == pytest.approx(1.0)
+    assert s.standing_share == pytest.approx(2 / 3)
+
+
+def test_scenes_are_not_joined() -> None:
+    # the same person id in two scenes that both start at t = 0: no speed across them
+    one = [_frame(0, [5], [(0, 0)]), _frame(100, [5], [(0.1, 0)])]
+    two = [_frame(0, [5], [(4, 4)]), _frame(100, [5], [(4, 4.1)])]
+    s = crowd_stats([one, two])
+    assert s.speeds == 2 and s.moving_speed_median == pytest.approx(1.0)
+    assert math.isnan(s.spacing_median)  # nobody had a neighbour
+
+
+@pytest.mark.parametrize(
+    ("item", "message"),
+    [
+        ("repulse=6", "NAME one of .*repulse_a"),
+        ("repulse_a", "NAME=VALUE"),
+        ("repulse_a=strong", "expected a number, got 'strong'"),
+        ("density=9", "--crowd density: .*less than or equal to 3"),
+        ("speed_min=2", "speed_min .* must not exceed speed_max"),
+    ],
+)
+def test_bad_crowd_overrides_name_the_field(item: str, message: str) -> None:
+    with pytest.raises(InputError, match=message):
+        crowd_overrides("indoor", [item])
+
+
+def test_table3_simulates_the_overridden_crowd(tmp_path: Path) -> None:
+    def table3(*extra: str) -> dict[str, Any]:
+        p = argparse.ArgumentParser()
+        add_arguments(p)
+        base = ["--people", "4", "--seeds", "1000", "--seconds", "4", "--calib-seconds", "30"]
+        base += ["--detector", "noisy-truth", "--workdir", str(tmp_path)]
+        return run_table3(p.parse_args(base + list(extra)))
+
+    dense = table3()
+    spread = table3("--crowd", "repulse_a=20", "--crowd", "repulse_b=1")
+    assert dense["crowd_overrides"] == {}
+    assert spread["crowd_overrides"] == {"repulse_a": 20.0, "repulse_b": 1.0}
+    assert (tmp_path / "scene-indoor-4-1000-4s-repulse_a20-repulse_b1").is_dir()
+    a, b = dense["rows"][0]["crowd"], spread["rows"][0]["crowd"]
+    assert a["spacings"] > 0 and b["spacings"] > 0
+    # a stronger, longer-ranged repulsion keeps people further apart
+    assert b["spacing_median"] > a["spacing_median"] + 0.2
