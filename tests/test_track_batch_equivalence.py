@@ -49,7 +49,7 @@ class ReferenceTracker(Tracker):
         super().__init__(
             predictor=_OneByOne(ConstantVelocityPredictor()),
             updater=updater,
-            associator=GatedHungarianAssociator(updater),
+            associator=GatedHungarianAssociator(updater, confirmed_first=True),
         )
 
     def update(self, t: int, detections: np.ndarray) -> list[TrackState]:

@@ -8,6 +8,7 @@ follow them (in the dense simulated crowds it cannot, see ``docs/tracking.md``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -49,10 +50,10 @@ def test_parameters_follow_the_detector(
 class LocalizerScene:
     """Walkers seen through a localizer-like detector; devices report at about 3.5 Hz."""
 
-    def __init__(self, n: int, seed: int) -> None:
+    def __init__(self, n: int, seed: int, tracking: TrackerConfig = LOCALIZER_TRACKING) -> None:
         self.w = Walkers(n, seed=seed)
         self.rng = np.random.default_rng(seed + 100)
-        self.tracker = LOCALIZER_TRACKING.build()
+        self.tracker = tracking.build()
         self.model = TemporalIdentity(ANTENNAS, 5.66, LOCALIZER_IDENTITY)
         self.relink = DeviceRelinker(min_confidence=0.5)
         self.k = 0
@@ -117,19 +118,38 @@ def _share_right(
     return good / total
 
 
-def test_w_position_term_helps_with_localizer_noise() -> None:
+def _shares(tracking: TrackerConfig) -> dict[str, float]:
+    """Mean share right over seeds 11–13 (4 people, 10 s in, the next 10 s scored) with the
+    clean and the localizer parameters of ``temporal``."""
     carried = {f"d{i}": i for i in range(4)}
     shares: dict[str, list[float]] = {"clean": [], "localizer": []}
     for seed in (11, 12, 13):
         for name, params in (("clean", CLEAN_IDENTITY), ("localizer", LOCALIZER_IDENTITY)):
-            sc = LocalizerScene(4, seed=seed)
+            sc = LocalizerScene(4, seed=seed, tracking=tracking)
             sc.model = TemporalIdentity(ANTENNAS, 5.66, params)
             sc.run(carried, 10.0)
             shares[name].append(_share_right(sc, carried, 10.0))
-    # measured: clean 0.58, localizer 0.67 (both below the noisy-truth figures: the tracks
-    # fragment and swap under 0.3 m noise and 25 % misses)
-    assert np.mean(shares["localizer"]) >= 0.6
-    assert np.mean(shares["localizer"]) >= np.mean(shares["clean"]) + 0.05
+    return {k: float(np.mean(v)) for k, v in shares.items()}
+
+
+def test_w_position_term_helps_when_tracks_fragment() -> None:
+    # the tracker as it was before confirmed-first matching: its tracks broke and swapped
+    # under this noise as the cascade's still do in the dense simulated crowd (measured:
+    # clean 0.58, localizer 0.67; on the cascade's tracks, tuning seeds 500–503, temporal
+    # after 10 s is 17.3 % with β = 3 and 10.8 % with β = 0)
+    s = _shares(dataclasses.replace(LOCALIZER_TRACKING, confirmed_first=False))
+    assert s["localizer"] >= 0.6
+    assert s["localizer"] >= s["clean"] + 0.05
+
+
+def test_confirmed_first_keeps_identities_under_localizer_noise() -> None:
+    old = _shares(dataclasses.replace(LOCALIZER_TRACKING, confirmed_first=False))
+    new = _shares(LOCALIZER_TRACKING)
+    # measured: clean 0.58 → 0.75, localizer 0.67 → 0.74; with tracks that hold, the
+    # W-position term neither helps nor hurts here
+    assert new["clean"] >= old["clean"] + 0.1
+    assert new["localizer"] >= old["localizer"] + 0.04
+    assert new["localizer"] >= new["clean"] - 0.03
 
 
 def test_localizer_device_heard_before_its_person_is_seen() -> None:

@@ -41,6 +41,49 @@ def test_associator_gates_far_detections() -> None:
     assert a.unassigned_detections == (1,)
 
 
+def _two_tracks() -> list[Track]:
+    """A confirmed track at the origin (tight covariance) and a tentative one born 0.5 m away
+    (the wide covariance of a new track)."""
+    from rgbw_service.track.base import TrackStatus
+
+    sure = Track(0, GaussianState(0, np.zeros(4), np.eye(4) * 0.01), TrackStatus.CONFIRMED)
+    new = Track(1, GaussianState(0, np.array([0.5, 0.0, 0.0, 0.0]), np.eye(4) * 1.0))
+    return [sure, new]
+
+
+def test_confirmed_tracks_are_served_first() -> None:
+    # one detection 0.15 m from the confirmed track: in one joint assignment the tentative
+    # track's wide covariance makes its d² the smaller, and it takes the detection
+    up = PositionUpdater(r=0.35)
+    z = np.array([[0.15, 0.0]])
+    joint = GatedHungarianAssociator(up).associate(_two_tracks(), z)
+    assert joint.pairs == ((1, 0),)
+    first = GatedHungarianAssociator(up, confirmed_first=True).associate(_two_tracks(), z)
+    assert first.pairs == ((0, 0),) and first.unassigned_tracks == (1,)
+    # a detection the confirmed track cannot take still goes to the tentative one
+    z2 = np.array([[0.15, 0.0], [0.9, 0.0]])
+    both = GatedHungarianAssociator(up, confirmed_first=True).associate(_two_tracks(), z2)
+    assert both.pairs == ((0, 0), (1, 1)) and both.unassigned_detections == ()
+
+
+def test_confirmed_first_is_the_joint_assignment_when_all_are_confirmed() -> None:
+    from rgbw_service.track.base import TrackStatus
+
+    rng = np.random.default_rng(3)
+    up = PositionUpdater(r=0.3)
+    for _ in range(20):
+        tracks = [
+            Track(i, GaussianState(0, np.r_[rng.uniform(0, 4, 2), 0, 0], np.eye(4) * 0.05))
+            for i in range(6)
+        ]
+        for tr in tracks:
+            tr.status = TrackStatus.CONFIRMED
+        z = rng.uniform(0, 4, (int(rng.integers(0, 9)), 2))
+        a = GatedHungarianAssociator(up).associate(tracks, z)
+        b = GatedHungarianAssociator(up, confirmed_first=True).associate(tracks, z)
+        assert a.pairs == b.pairs and a.unassigned_detections == b.unassigned_detections
+
+
 @pytest.mark.parametrize(
     ("detections", "message"),
     [(np.zeros((3, 3)), "shape"), (np.array([[np.nan, 0.0]]), "finite")],

@@ -7,6 +7,15 @@ For track i with predicted measurement ẑᵢ and innovation covariance Sᵢ, an
 (the squared Mahalanobis distance). Pairs with d²ᵢⱼ > ``gate`` (a χ²₂ quantile) or with
 ‖zⱼ − ẑᵢ‖ > ``max_distance`` are infeasible; the assignment minimising Σ d²ᵢⱼ over the
 feasible pairs is found by ``scipy.optimize.linear_sum_assignment``.
+
+Confirmed tracks first (``confirmed_first``, a matching cascade as in DeepSORT)
+    A tentative track starts with a wide covariance, so its d² to any nearby detection is
+    small: in one joint assignment it takes the detections of the confirmed track beside it,
+    which then coasts, starves and ends, and the person's identity passes to a new track.
+    With ``confirmed_first`` the confirmed tracks are assigned first, and the tentative ones
+    get the detections that are left. Measured on tuning scenes (12 people, truth + 0.2 m
+    noise): a person keeps one track 7.1 s (duration-weighted mean) instead of 3.5 s
+    (``docs/tracking.md``).
 """
 
 from __future__ import annotations
@@ -32,16 +41,23 @@ class GatedHungarianAssociator:
     gate : χ²₂ threshold on d² (default the 99 % quantile)
     max_distance : hard Euclidean gate, metres (a coasting track's covariance grows; this keeps
         its gate from swallowing the crowd)
+    confirmed_first : assign the confirmed tracks before the tentative ones (see above)
     """
 
     def __init__(
-        self, updater: Updater, *, gate: float = CHI2_2DOF_99, max_distance: float = 1.0
+        self,
+        updater: Updater,
+        *,
+        gate: float = CHI2_2DOF_99,
+        max_distance: float = 1.0,
+        confirmed_first: bool = False,
     ) -> None:
         if gate <= 0 or max_distance <= 0:
             raise InputError(f"gate and max_distance must be positive, got {gate}, {max_distance}")
         self.updater = updater
         self.gate = float(gate)
         self.max_distance = float(max_distance)
+        self.confirmed_first = bool(confirmed_first)
 
     def distances(
         self, tracks: list[Track], detections: np.ndarray
@@ -71,10 +87,24 @@ class GatedHungarianAssociator:
         d2, de = self.distances(tracks, det)
         gated = (d2 <= self.gate) & (de <= self.max_distance)
         pairs: list[tuple[int, int]] = []
-        if n and k and gated.any():
-            cost = np.where(gated, d2, _INFEASIBLE)
+        if self.confirmed_first:
+            confirmed = np.array([tr.confirmed for tr in tracks], dtype=bool)
+            groups = [np.flatnonzero(confirmed), np.flatnonzero(~confirmed)]
+        else:
+            groups = [np.arange(n)]
+        free = np.ones(k, dtype=bool)
+        for rows_of in groups:
+            cols_of = np.flatnonzero(free)
+            g = gated[np.ix_(rows_of, cols_of)]
+            if not g.any():
+                continue
+            cost = np.where(g, d2[np.ix_(rows_of, cols_of)], _INFEASIBLE)
             rows, cols = linear_sum_assignment(cost)
-            pairs = [(int(i), int(j)) for i, j in zip(rows, cols, strict=True) if gated[i, j]]
+            for i, j in zip(rows, cols, strict=True):
+                if g[i, j]:
+                    pairs.append((int(rows_of[i]), int(cols_of[j])))
+                    free[cols_of[j]] = False
+        pairs.sort()
         used_t = {i for i, _ in pairs}
         used_d = {j for _, j in pairs}
         return Association(

@@ -43,6 +43,8 @@ class TrackerConfig:
     max_distance : association cap, m
     min_hits : hits to confirm a track
     max_coast_ms : a confirmed track ends after this long without a detection, ms
+    confirmed_first : assign detections to the confirmed tracks before the tentative ones
+        (``GatedHungarianAssociator``)
     """
 
     q: float = 1.0
@@ -50,6 +52,7 @@ class TrackerConfig:
     max_distance: float = 1.0
     min_hits: int = 3
     max_coast_ms: int = 1500
+    confirmed_first: bool = True
 
     def build(self) -> Tracker:
         from rgbw_service.track.associator import GatedHungarianAssociator
@@ -62,7 +65,9 @@ class TrackerConfig:
         return Tracker(
             predictor=ConstantVelocityPredictor(q=self.q),
             updater=up,
-            associator=GatedHungarianAssociator(up, max_distance=self.max_distance),
+            associator=GatedHungarianAssociator(
+                up, max_distance=self.max_distance, confirmed_first=self.confirmed_first
+            ),
             initiator=MOfNInitiator(min_hits=self.min_hits),
             deleter=CoastingDeleter(max_coast_ms=self.max_coast_ms),
         )

@@ -94,7 +94,9 @@ class Tracker:
             raise InputError(f"quality_decay: expected a value in [0, 1), got {quality_decay}")
         self.predictor: Predictor = predictor or ConstantVelocityPredictor()
         self.updater: Updater = updater or PositionUpdater()
-        self.associator: Associator = associator or GatedHungarianAssociator(self.updater)
+        self.associator: Associator = associator or GatedHungarianAssociator(
+            self.updater, confirmed_first=True
+        )
         self.initiator: Initiator = initiator or MOfNInitiator()
         self.deleter: Deleter = deleter or CoastingDeleter()
         self.segmenter = segmenter or TrackletSegmenter()
