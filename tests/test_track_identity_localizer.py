@@ -133,18 +133,21 @@ def _shares(tracking: TrackerConfig) -> dict[str, float]:
 
 
 def test_w_position_term_helps_when_tracks_fragment() -> None:
-    # the tracker as it was before confirmed-first matching: its tracks broke and swapped
-    # under this noise as the cascade's still do in the dense simulated crowd (measured:
-    # clean 0.58, localizer 0.67; on the cascade's tracks, tuning seeds 500–503, temporal
-    # after 10 s is 17.3 % with β = 3 and 10.8 % with β = 0)
-    s = _shares(dataclasses.replace(LOCALIZER_TRACKING, confirmed_first=False))
+    # LOCALIZER_TRACKING assigns jointly, and its tracks break and swap under this noise, as
+    # they do on the cascade's detections in the dense simulated crowd (measured: clean 0.58,
+    # localizer 0.67; on the cascade's tracks, tuning seeds 500–503, β = 3 gives 17.3 % after
+    # 10 s against 10.8 % with β = 0, measured with confirmed-first tracks)
+    assert not LOCALIZER_TRACKING.confirmed_first
+    s = _shares(LOCALIZER_TRACKING)
     assert s["localizer"] >= 0.6
     assert s["localizer"] >= s["clean"] + 0.05
 
 
 def test_confirmed_first_keeps_identities_under_localizer_noise() -> None:
-    old = _shares(dataclasses.replace(LOCALIZER_TRACKING, confirmed_first=False))
-    new = _shares(LOCALIZER_TRACKING)
+    # in this sparse scene confirmed-first matching keeps the tracks on their people; on the
+    # cascade's detections it tracks fewer people instead, so LOCALIZER_TRACKING leaves it off
+    old = _shares(LOCALIZER_TRACKING)
+    new = _shares(dataclasses.replace(LOCALIZER_TRACKING, confirmed_first=True))
     # measured: clean 0.58 → 0.75, localizer 0.67 → 0.74; with tracks that hold, the
     # W-position term neither helps nor hurts here
     assert new["clean"] >= old["clean"] + 0.1

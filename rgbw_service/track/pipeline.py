@@ -75,8 +75,12 @@ class TrackerConfig:
 
 CLEAN_TRACKING = TrackerConfig()
 """For detections within ≈ 0.1 m (noisy truth): the tracker's defaults."""
-LOCALIZER_TRACKING = TrackerConfig(q=0.5, r=0.35)
-"""For a real localizer's detections (errors ≈ 0.3–0.5 m; tuned on seeds 500–501)."""
+LOCALIZER_TRACKING = TrackerConfig(q=0.5, r=0.35, confirmed_first=False)
+"""For a real localizer's detections (errors ≈ 0.3–0.5 m; tuned on seeds 500–501). Joint
+assignment, not confirmed-first: with the cascade's detections confirmed-first left the
+identity accuracy as it was (tuning seeds 500–503: 17.3 % against 17.2 %) but tracked fewer
+people (carriers tracked 80.3 % against 86.0 %; ``make demo``, seed 7: tracked recall 75.4 %
+against 84.5 %), because a newcomer's first detections go to a neighbour's confirmed track."""
 
 CLEAN_IDENTITY = TemporalParams(confidence_temperature=0.125)
 """``temporal`` parameters for clean tracks (noisy truth): the defaults, with the confidence
