@@ -146,17 +146,23 @@ def test_runner_scores_a_recording(tmp_path: Path) -> None:
     assert far["recall"] == 0.0 and far["precision"] == 0.0
 
 
-def test_eval_cli_json(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    _tiny_recording(tmp_path)
+def oracle_method(directory: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Write the tiny recording to ``directory`` and register ``test-oracle`` (its truth)."""
+    _tiny_recording(directory)
     info = MethodInfo(
         name="test-oracle",
         summary="test only",
         needs_model=False,
-        factory=lambda site, model: _Oracle(Recording(tmp_path), 0.0),
+        factory=lambda site, model: _Oracle(Recording(directory), 0.0),
     )
     monkeypatch.setitem(registry._REGISTRY, info.name, info)
+    return info.name
+
+
+def test_eval_cli_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    oracle_method(tmp_path, monkeypatch)
     assert main(["eval", str(tmp_path), "--method", "test-oracle", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {"method", "frames", "recall", "precision", "f1", "mean_error_m"} <= set(out)

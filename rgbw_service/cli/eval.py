@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from rgbw_service.errors import InputError
+from rgbw_service.evaluation.breakdown import Breakdown
 from rgbw_service.evaluation.runner import evaluate
 from rgbw_service.methods import registry
 from rgbw_service.recording.reader import Recording
@@ -49,6 +50,12 @@ def register(sub: Any) -> None:
         help="localization task: score what rgbw-serve publishes — the method's detections "
         "through the tracker and this identity method — instead of the raw detections",
     )
+    p.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="localization task: add recall and error by distance from the camera and by "
+        "occlusion (by_range, by_visibility; see evaluation/breakdown.py)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
 
@@ -65,6 +72,8 @@ def _json_safe(v: Any) -> Any:
         return None
     if isinstance(v, dict):
         return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_json_safe(x) for x in v]
     return v
 
 
@@ -83,14 +92,28 @@ def run(args: argparse.Namespace) -> int:
     else:
         loc = registry.build(args.method, rec.site, args.model)
         name = args.method
-    res = evaluate(rec, loc, method=name, window_ms=args.window_ms, threshold=args.threshold)
-    out = res.as_dict()
+    bd = Breakdown(rec.site, threshold=args.threshold) if args.breakdown else None
+    res = evaluate(
+        rec,
+        loc,
+        method=name,
+        window_ms=args.window_ms,
+        threshold=args.threshold,
+        on_frame=None if bd is None else (lambda fb, det, tf: bd.add(det, tf.people_xy())),
+    )
+    out: dict[str, Any] = res.as_dict()
+    if bd is not None:
+        out.update(bd.as_dict())
     if args.json:
         print(json.dumps(_json_safe(out)))
     else:
         for k, v in out.items():
             if isinstance(v, dict):
                 print(f"{k}: " + ", ".join(f"{kk}={_fmt(vv)}" for kk, vv in v.items()))
+            elif isinstance(v, list):
+                print(f"{k}:")
+                for row in v:
+                    print("  " + ", ".join(f"{kk}={_fmt(vv)}" for kk, vv in row.items()))
             else:
                 print(f"{k}: {_fmt(v)}")
     return 0
