@@ -44,7 +44,8 @@ class TrackerConfig:
     min_hits : hits to confirm a track
     max_coast_ms : a confirmed track ends after this long without a detection, ms
     confirmed_first : assign detections to the confirmed tracks before the tentative ones
-        (``GatedHungarianAssociator``)
+        (``GatedHungarianAssociator``); on by default, off in ``LOCALIZER_TRACKING`` (with a
+        localizer's detections it tracked fewer people, see there)
     """
 
     q: float = 1.0
