@@ -182,3 +182,40 @@ def test_cli_writes_a_valid_recording(tmp_path: Path) -> None:
 def test_cli_rejects_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "--people", "0", "-o", str(tmp_path / "x")]) == 2
     assert "--people" in capsys.readouterr().err
+
+
+def _hires_site(path: Path, antennas: int = 3) -> Path:
+    """The default site with its camera at 320 × 240 (same pose) and ``antennas`` antennas."""
+    from rgbw_service.site.camera import pinhole_P
+
+    base = default_site(antennas=antennas)
+    P = pinhole_P(
+        x=-1.0, y=-1.0, z=3.0, yaw_deg=45.0, tilt_deg=42.0, hfov_deg=90.0, width=320, height=240
+    )
+    d = base.model_dump(mode="json")
+    d["cameras"][0].update(width=320, height=240, P=P.tolist())
+    path.write_text(json.dumps(d))
+    return path
+
+
+def test_cli_simulates_a_given_site(tmp_path: Path) -> None:
+    site = _hires_site(tmp_path / "site.json")
+    out = tmp_path / "rec"
+    assert main(["simulate", "--site", str(site), "--seconds", "1", "-o", str(out)]) == 0
+    rec = Recording(out)
+    assert rec.site.camera().width == 320 and rec.site.antenna_ids == ("A1", "A2", "A3")
+    masks = [m for _, _, m in rec.messages() if isinstance(m, FgFrame)]
+    assert len(masks) == 15 and masks[0].mask.shape == (240, 320)
+    assert any(m.mask.any() for m in masks)  # people are drawn at the site's resolution
+    assert json.loads((out / "meta.json").read_text())["config"]["antennas"] == 3
+
+
+def test_cli_site_and_antennas_must_agree(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    site = _hires_site(tmp_path / "site.json")
+    argv = ["simulate", "--site", str(site), "--antennas", "4", "-o", str(tmp_path / "x")]
+    assert main(argv) == 2
+    assert "--antennas: expected the 3 antennas of --site" in capsys.readouterr().err
+    assert main(["simulate", "--site", str(tmp_path / "none.json"), "-o", str(tmp_path / "y")]) == 2
+    assert "cannot read the site file" in capsys.readouterr().err

@@ -10,6 +10,7 @@ from pydantic import ValidationError
 from rgbw_service.cli.progress import Progress
 from rgbw_service.errors import InputError
 from rgbw_service.sim import SimConfig, render_video, simulate
+from rgbw_service.site.model import Site, load_site
 
 
 def register(subparsers: Any) -> None:
@@ -27,7 +28,19 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--w-fraction", type=float, default=1.0, help="share of people with a phone (default 1)"
     )
-    p.add_argument("--antennas", type=int, default=4, help="antennas, 1 to 4 (default 4)")
+    p.add_argument(
+        "--antennas",
+        type=int,
+        default=None,
+        help="antennas, 1 to 4 (default 4, or the --site file's)",
+    )
+    p.add_argument(
+        "--site",
+        metavar="FILE",
+        default=None,
+        help="simulate on this site (an rgbw.site/1 file or a recording directory): its ground, "
+        "camera (pose and mask size), person model and antennas; default the embedded 8 × 8 m lab",
+    )
     p.add_argument("--seconds", type=float, default=60.0, help="duration (default 60)")
     p.add_argument("--fps", type=float, default=15.0, help="camera frame rate (default 15)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -64,13 +77,31 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def config_from_args(args: argparse.Namespace) -> SimConfig:
-    """The :class:`SimConfig` of parsed arguments; bad values raise InputError."""
+def site_from_args(args: argparse.Namespace) -> Site | None:
+    """The ``--site`` file's site (None without it); an ``--antennas`` that disagrees with it
+    raises InputError."""
+    if args.site is None:
+        return None
+    site = load_site(args.site)
+    if args.antennas is not None and args.antennas != len(site.antennas):
+        raise InputError(
+            f"--antennas: expected the {len(site.antennas)} antennas of --site {args.site}, "
+            f"got {args.antennas}"
+        )
+    return site
+
+
+def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimConfig:
+    """The :class:`SimConfig` of parsed arguments (with ``site``: its antenna count); bad
+    values raise InputError."""
+    antennas = args.antennas
+    if antennas is None:
+        antennas = len(site.antennas) if site is not None else 4
     fields = {
         "preset": args.preset,
         "people": args.people,
         "w_fraction": args.w_fraction,
-        "antennas": args.antennas,
+        "antennas": antennas,
         "seconds": args.seconds,
         "fps": args.fps,
         "seed": args.seed,
@@ -87,7 +118,8 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
+    site = site_from_args(args)
+    config = config_from_args(args, site)
     if args.video is not None:  # check the video's flags before the long work
         if args.video_scale < 1:
             raise InputError(f"--video-scale: expected a positive integer, got {args.video_scale}")
@@ -96,13 +128,18 @@ def run(args: argparse.Namespace) -> int:
                 f"--video-lead-in: expected a number of frames ≥ 0, got {args.video_lead_in}"
             )
     with Progress(config.n_frames, "simulate") as progress:
-        out = simulate(config, args.output, progress=progress)
+        out = simulate(config, args.output, site=site, progress=progress)
     print(f"wrote {out} ({config.n_frames} frames, {config.seconds:g} s, preset {config.preset})")
     if args.video is not None:
         lead = args.video_lead_in
         with Progress(lead + config.n_frames, "video") as progress:
             video = render_video(
-                config, args.video, scale=args.video_scale, lead_in=lead, progress=progress
+                config,
+                args.video,
+                site=site,
+                scale=args.video_scale,
+                lead_in=lead,
+                progress=progress,
             )
         print(
             f"wrote {video} ({lead} empty frames, then the recording's {config.n_frames}; "
