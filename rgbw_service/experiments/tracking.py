@@ -119,6 +119,10 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         raise SystemExit(f"seeds {sorted(bad)} were used for tuning; pass --allow-tuning-seeds")
     params = with_overrides(identity_for(args.detector), args.param)
     crowd = crowd_overrides(args.preset, args.crowd)
+    crowd_block = None
+    if crowd:  # the preset's crowd with the overrides
+        base = SimConfig.model_validate({"preset": args.preset}).crowd.model_dump()
+        crowd_block = {**base, **crowd}
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="rgbw-table3-"))
     workdir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
@@ -132,14 +136,12 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             model = _model(workdir, args.calib_offset + seed, args.calib_seconds, args.preset)
             scene: dict[str, Any] = {"preset": args.preset, "people": n, "seed": seed}
             scene["seconds"] = args.seconds
-            if crowd:
-                base = SimConfig.model_validate({"preset": args.preset}).crowd.model_dump()
-                scene["crowd"] = {**base, **crowd}
+            if crowd_block is not None:
+                scene["crowd"] = crowd_block
             cfg = SimConfig.model_validate(scene)
             rec_dir = workdir / _scene_name(args.preset, n, seed, args.seconds, crowd)
             if not rec_dir.exists():
                 simulate(cfg, rec_dir)
-            scenes.append(list(Recording(rec_dir).truth_frames()))
             run = run_recording(
                 Recording(rec_dir),
                 model=model,
@@ -148,6 +150,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                 seed=seed,
                 cache_dir=workdir / "detections",
             )
+            scenes.append([tf for tf, _ in run.frames])
             res: dict[str, Any] = {"seed": seed, "ms_per_frame_tracker": run.ms_per_frame}
             seed_runs = same_track_runs(run)
             runs += seed_runs
