@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
@@ -10,7 +11,11 @@ from pydantic import ValidationError
 from rgbw_service.cli.progress import Progress
 from rgbw_service.errors import InputError
 from rgbw_service.sim import SimConfig, render_video, simulate
+from rgbw_service.site.default import default_site
 from rgbw_service.site.model import Site, load_site
+
+VIDEO_SUFFIXES = (".avi", ".mkv")
+"""What OpenCV writes MJPG video to (``docs/simulator.md``)."""
 
 
 def register(subparsers: Any) -> None:
@@ -24,7 +29,9 @@ def register(subparsers: Any) -> None:
         ),
     )
     p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
-    p.add_argument("--people", type=int, default=10, help="people in the scene (default 10)")
+    p.add_argument(
+        "--people", type=int, default=10, help="people in the scene, 1 to 60 (default 10)"
+    )
     p.add_argument(
         "--w-fraction", type=float, default=1.0, help="share of people with a phone (default 1)"
     )
@@ -54,41 +61,96 @@ def register(subparsers: Any) -> None:
         "--video",
         metavar="FILE",
         default=None,
-        help="also render the camera's RGB video of the scene to FILE (MJPG, use .avi)",
+        help="also render the camera's RGB video of the scene to FILE (MJPG: .avi or .mkv)",
     )
     p.add_argument(
         "--video-scale",
         type=int,
-        default=4,
+        default=None,
         metavar="N",
-        help="video resolution / mask resolution (default 4: 640×480 for 160×120 masks)",
+        help="with --video: video resolution / mask resolution (default 4: 640×480 for 160×120 "
+        "masks)",
     )
     p.add_argument(
         "--video-lead-in",
         type=int,
-        default=30,
+        default=None,
         metavar="N",
         help=(
-            "empty-room frames before the recording's first frame, for the camera agent's "
-            "learning period (default 30 = rgbw camera's --learning-frames; video frame i "
-            "shows recording frame i − N)"
+            "with --video: empty-room frames before the recording's first frame, for the camera "
+            "agent's learning period (default 30 = rgbw camera's --learning-frames; video frame "
+            "i shows recording frame i − N)"
         ),
     )
     p.set_defaults(func=run)
 
 
 def site_from_args(args: argparse.Namespace) -> Site | None:
-    """The ``--site`` file's site (None without it); an ``--antennas`` that disagrees with it
-    raises InputError."""
+    """The ``--site`` file's site (None without it); a site the simulator cannot simulate
+    (not 1 to 4 antennas) or an ``--antennas`` that disagrees with it raises InputError."""
     if args.site is None:
         return None
     site = load_site(args.site)
-    if args.antennas is not None and args.antennas != len(site.antennas):
+    n = len(site.antennas)
+    if not 1 <= n <= 4:  # SimConfig.antennas: the simulator's radio needs 1 to 4 antennas
         raise InputError(
-            f"--antennas: expected the {len(site.antennas)} antennas of --site {args.site}, "
-            f"got {args.antennas}"
+            f"--site {args.site}: the simulator simulates sites with 1 to 4 antennas; "
+            f"this site lists {n}"
+        )
+    if args.antennas is not None and args.antennas != n:
+        raise InputError(
+            f"--antennas: expected the {n} antennas of --site {args.site}, got {args.antennas}"
         )
     return site
+
+
+def _first_non_directory(path: Path) -> Path | None:
+    """``path`` or the first of its parents that exists and is not a directory, if any."""
+    for p in (path, *path.parents):
+        if p.exists():
+            return None if p.is_dir() else p
+    return None
+
+
+def check_paths(args: argparse.Namespace, site: Site | None) -> None:
+    """Check ``-o`` and the ``--video`` flags before anything is simulated."""
+    out = Path(args.output)
+    blocker = _first_non_directory(out)
+    if blocker is not None:
+        what = "it is a file" if blocker == out else f"{blocker} is a file"
+        raise InputError(f"-o/--output {out}: expected a directory (new or existing); {what}")
+    if args.video is None:
+        for flag, given in (
+            ("--video-scale", args.video_scale),
+            ("--video-lead-in", args.video_lead_in),
+        ):
+            if given is not None:
+                raise InputError(f"{flag}: only with --video (there is no video to render)")
+        return
+    video = Path(args.video)
+    if video.suffix.lower() not in VIDEO_SUFFIXES:
+        raise InputError(
+            f"--video: expected a file name ending in {' or '.join(VIDEO_SUFFIXES)} "
+            f"(MJPG video), got {args.video!r}"
+        )
+    if video.is_dir():
+        raise InputError(f"--video: expected a file name, got the directory {args.video!r}")
+    blocker = _first_non_directory(video.parent)
+    if blocker is not None:
+        raise InputError(f"--video {video}: {blocker} is a file, not a directory")
+    if args.video_scale is not None and args.video_scale < 1:
+        raise InputError(f"--video-scale: expected a positive integer, got {args.video_scale}")
+    if args.video_lead_in is not None and args.video_lead_in < 0:
+        raise InputError(
+            f"--video-lead-in: expected a number of frames ≥ 0, got {args.video_lead_in}"
+        )
+    cam = (site or default_site()).camera()
+    scale = 4 if args.video_scale is None else args.video_scale
+    if max(cam.width, cam.height) * scale > 4096:
+        raise InputError(
+            f"--video-scale: {scale} × the mask size {cam.width}×{cam.height} of camera "
+            f"{cam.id} exceeds 4096 pixels"
+        )
 
 
 def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimConfig:
@@ -120,29 +182,24 @@ def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimC
 def run(args: argparse.Namespace) -> int:
     site = site_from_args(args)
     config = config_from_args(args, site)
-    if args.video is not None:  # check the video's flags before the long work
-        if args.video_scale < 1:
-            raise InputError(f"--video-scale: expected a positive integer, got {args.video_scale}")
-        if args.video_lead_in < 0:
-            raise InputError(
-                f"--video-lead-in: expected a number of frames ≥ 0, got {args.video_lead_in}"
-            )
+    check_paths(args, site)  # before the long work
     with Progress(config.n_frames, "simulate") as progress:
         out = simulate(config, args.output, site=site, progress=progress)
     print(f"wrote {out} ({config.n_frames} frames, {config.seconds:g} s, preset {config.preset})")
     if args.video is not None:
-        lead = args.video_lead_in
+        scale = 4 if args.video_scale is None else args.video_scale
+        lead = 30 if args.video_lead_in is None else args.video_lead_in
         with Progress(lead + config.n_frames, "video") as progress:
             video = render_video(
                 config,
                 args.video,
                 site=site,
-                scale=args.video_scale,
+                scale=scale,
                 lead_in=lead,
                 progress=progress,
             )
         print(
             f"wrote {video} ({lead} empty frames, then the recording's {config.n_frames}; "
-            f"{args.video_scale}× the mask size)"
+            f"{scale}× the mask size)"
         )
     return 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import replace
@@ -18,7 +19,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from rgbw_service.errors import InputError
-from rgbw_service.site import load_site, parse_site
+from rgbw_service.site import ground_coverage, load_site, parse_site
 from rgbw_service.site.calibrate import (
     Intrinsics,
     calibrate_camera,
@@ -26,10 +27,12 @@ from rgbw_service.site.calibrate import (
     rescale_P,
 )
 from rgbw_service.site.camera import camera_center
+from rgbw_service.site.model import KEY_CHUNK_RULE, is_key_chunk
 from rgbw_service.site.setup import (
     AntennaSpec,
     CameraSpec,
     SiteSpec,
+    check_plot_path,
     describe,
     plot_site,
     starter_site,
@@ -39,33 +42,85 @@ T = TypeVar("T")
 Ask = Callable[[str], str]
 
 
-# -- value parsers (flag text → value; errors name the flag) ----------------------------------
-def _floats(text: str, n: int, flag: str) -> tuple[float, ...]:
+# -- value parsers (flag or answer text → value; errors name the flag) ------------------------
+def _floats(text: str, n: int, flag: str, what: str | None = None) -> tuple[float, ...]:
+    expected = what or f"{n} comma-separated numbers"
     parts = [p.strip() for p in text.split(",")]
     try:
         vals = tuple(float(p) for p in parts)
     except ValueError:
-        raise InputError(f"{flag}: expected {n} comma-separated numbers, got {text!r}") from None
-    if len(vals) != n:
-        raise InputError(f"{flag}: expected {n} comma-separated numbers, got {text!r}")
+        raise InputError(f"{flag}: expected {expected}, got {text!r}") from None
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise InputError(f"{flag}: expected {expected}, got {text!r}")
     return vals
 
 
+def _number(flag: str, expected: str, ok: Callable[[float], bool]) -> Callable[[str], float]:
+    """A parser of one finite number for ``flag``; ``ok`` is its range, ``expected`` in words."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise InputError(f"{flag}: expected {expected}, got {text!r}") from None
+        if not (math.isfinite(v) and ok(v)):
+            raise InputError(f"{flag}: expected {expected}, got {text!r}")
+        return v
+
+    return parse
+
+
+# The ranges of the site model (docs/site.md) and of pinhole_P, checked when a value is given
+parse_step = _number("--step", "a grid step in metres, 0 < step ≤ 5", lambda v: 0.0 < v <= 5.0)
+parse_height = _number(
+    "--camera-height", "a height above the ground in metres, > 0", lambda v: v > 0.0
+)
+parse_tilt = _number(
+    "--camera-tilt", "degrees below the horizon, in (-90, 90)", lambda v: -90.0 < v < 90.0
+)
+parse_hfov = _number(
+    "--camera-hfov", "a field of view in degrees, in (0, 180)", lambda v: 0.0 < v < 180.0
+)
+parse_rss0 = _number("--rss0", "an RSS at 1 m in dBm, from -120 to 0", lambda v: -120.0 <= v <= 0.0)
+parse_beta = _number("--beta", "a path-loss exponent in (1, 6]", lambda v: 1.0 < v <= 6.0)
+_parse_yaw_deg = _number(
+    "--camera-yaw", "a heading in degrees from +x, or 'centre'", lambda v: True
+)
+
+
+def parse_site_id(text: str) -> str:
+    if not is_key_chunk(text):
+        raise InputError(f"--site: expected {KEY_CHUNK_RULE}, got {text!r}")
+    return text
+
+
 def parse_area(text: str) -> tuple[float, float, float, float]:
-    x0, y0, x1, y1 = _floats(text, 4, "--area")
+    x0, y0, x1, y1 = _floats(text, 4, "--area", "4 comma-separated numbers X0,Y0,X1,Y1")
+    if not (x1 > x0 and y1 > y0):
+        raise InputError(f"--area: expected X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0, got {text!r}")
     return x0, y0, x1, y1
 
 
 def parse_xy(text: str) -> tuple[float, float]:
-    x, y = _floats(text, 2, "--camera-at")
+    x, y = _floats(text, 2, "--camera-at", "2 comma-separated numbers X,Y")
     return x, y
+
+
+def parse_yaw(text: str) -> float | None:
+    """A heading in degrees, or None (``centre``) to look at the centre of the area."""
+    if text.strip().lower() in ("centre", "center"):
+        return None
+    return _parse_yaw_deg(text)
 
 
 def parse_size(text: str, flag: str = "--mask") -> tuple[int, int]:
     w, sep, h = text.lower().partition("x")
     if not sep or not w.strip().isdigit() or not h.strip().isdigit():
         raise InputError(f"{flag}: expected WIDTHxHEIGHT in pixels, e.g. 160x120, got {text!r}")
-    return int(w), int(h)
+    width, height = int(w), int(h)
+    if not (0 < width <= 4096 and 0 < height <= 4096):
+        raise InputError(f"{flag}: expected a width and a height of 1 to 4096 pixels, got {text!r}")
+    return width, height
 
 
 def parse_antenna(text: str) -> AntennaSpec:
@@ -73,45 +128,71 @@ def parse_antenna(text: str) -> AntennaSpec:
     ident, sep, rest = text.partition(":")
     if not sep or not ident:
         raise InputError(f"--antenna: expected ID:X,Y[,Z], got {text!r}")
+    if not is_key_chunk(ident):
+        raise InputError(f"--antenna: expected an ID that is {KEY_CHUNK_RULE}, got {ident!r}")
     nums = rest.split(",")
     vals = _floats(rest, len(nums) if len(nums) in (2, 3) else 2, f"--antenna {ident}")
+    if len(vals) == 3 and not 0.0 <= vals[2] <= 50.0:
+        raise InputError(f"--antenna {ident}: expected a height Z of 0 to 50 m, got {text!r}")
     return AntennaSpec(ident, *vals)
 
 
-def parse_antennas(text: str) -> tuple[AntennaSpec, ...]:
-    return tuple(parse_antenna(t) for t in text.split())
+def parse_antennas(texts: list[str]) -> tuple[AntennaSpec, ...]:
+    antennas = tuple(parse_antenna(t) for t in texts)
+    seen: set[str] = set()
+    for a in antennas:
+        if a.id in seen:
+            raise InputError(f"--antenna: the id {a.id!r} is given twice")
+        seen.add(a.id)
+    return antennas
 
 
-def _argtype(parse: Callable[[str], T]) -> Callable[[str], T]:
-    """``parse`` for argparse's ``type=``: its message is shown as is."""
-
-    def wrapped(text: str) -> T:
-        try:
-            return parse(text)
-        except InputError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-
-    wrapped.__name__ = parse.__name__
-    return wrapped
+def parse_intrinsics(text: str) -> Intrinsics:
+    what = "FX,FY,CX,CY in pixels with focal lengths FX, FY > 0"
+    fx, fy, cx, cy = _floats(text, 4, "--intrinsics", what)
+    if not (fx > 0.0 and fy > 0.0):
+        raise InputError(f"--intrinsics: expected {what}, got {text!r}")
+    return Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy)
 
 
-def _ask(ask: Ask, question: str, default: str | None, parse: Callable[[str], T]) -> T:
-    """Ask until the answer parses; Enter keeps the default."""
-    suffix = f" [{default}]" if default is not None else ""
+class _Required:
+    """The default of a value that has none: it must be given or answered."""
+
+
+REQUIRED = _Required()
+
+
+def _ask(
+    ask: Ask, question: str, parse: Callable[[str], T], default: T | _Required, shown: str = ""
+) -> T:
+    """Ask until the answer parses (each answer is checked when given); Enter keeps the
+    default, shown as ``[shown]``. End of input raises InputError."""
+    suffix = f" [{shown}]" if shown else ""
     while True:
-        answer = ask(f"{question}{suffix}: ").strip()
-        if not answer and default is not None:
-            answer = default
+        try:
+            answer = ask(f"{question}{suffix}: ").strip()
+        except EOFError:
+            print(file=sys.stderr)  # end the unanswered prompt's line
+            raise InputError(
+                f"end of input before an answer to {question!r}; "
+                "give the values as flags instead (rgbw site init --help)"
+            ) from None
         if not answer:
-            continue
+            if isinstance(default, _Required):
+                print("  an answer is needed (there is no default)", file=sys.stderr)
+                continue
+            return default
         try:
             return parse(answer)
-        except (InputError, ValueError) as exc:
+        except InputError as exc:
             print(f"  {exc}", file=sys.stderr)
 
 
 def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = input) -> SiteSpec:
-    """The :class:`SiteSpec` of ``site init``'s flags, asking for what is missing on a TTY."""
+    """The :class:`SiteSpec` of ``site init``'s flags, asking for what is missing on a TTY.
+
+    Every value is checked when it is given or answered; InputError names its flag.
+    """
     d_cam = CameraSpec()
 
     def value(
@@ -123,23 +204,20 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
     ) -> Any:
         given = getattr(ns, name)
         if given is not None:
-            return given
+            return parse(given)
         if interactive:
-            return _ask(
-                ask,
-                question,
-                shown if shown is not None else (None if default is None else str(default)),
-                parse,
-            )
-        if default is None:
+            if shown is None:
+                shown = "" if default is REQUIRED else str(default)
+            return _ask(ask, question, parse, default, shown)
+        if default is REQUIRED:
             raise InputError(
                 f"--{name.replace('_', '-')}: required (or run on a terminal to be asked)"
             )
         return default
 
-    site = value("site", "site id (letters, digits, '_.:-')", None, str)
-    area = value("area", "ground area x_min,y_min,x_max,y_max (m)", None, parse_area)
-    step = value("step", "grid step (m)", 0.1, float)
+    site = value("site", "site id (letters, digits, '_.:-')", REQUIRED, parse_site_id)
+    area = value("area", "ground area x_min,y_min,x_max,y_max (m)", REQUIRED, parse_area)
+    step = value("step", "grid step (m)", 0.1, parse_step)
     at = value(
         "camera_at",
         "camera position x,y (m)",
@@ -147,14 +225,17 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
         parse_xy,
         f"{area[0]:g},{area[1]:g}",
     )
-    height = value("camera_height", "camera height above the ground (m)", d_cam.height, float)
-    tilt = value("camera_tilt", "camera tilt below the horizon (deg)", d_cam.tilt_deg, float)
-    hfov = value("camera_hfov", "camera horizontal field of view (deg)", d_cam.hfov_deg, float)
+    height = value(
+        "camera_height", "camera height above the ground (m)", d_cam.height, parse_height
+    )
+    tilt = value("camera_tilt", "camera tilt below the horizon (deg)", d_cam.tilt_deg, parse_tilt)
+    hfov = value("camera_hfov", "camera horizontal field of view (deg)", d_cam.hfov_deg, parse_hfov)
     yaw = value(
         "camera_yaw",
         "camera heading, deg from +x (empty: towards the centre)",
+        None,
+        parse_yaw,
         "centre",
-        lambda s: s,
     )
     mask = value(
         "mask",
@@ -163,54 +244,98 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
         parse_size,
         f"{d_cam.width}x{d_cam.height_px}",
     )
+    # --rss0 and --beta are checked even without antennas: a bad value is never dropped silently
+    rss0 = parse_rss0(ns.rss0) if ns.rss0 is not None else AntennaSpec.rss0
+    beta = parse_beta(ns.beta) if ns.beta is not None else AntennaSpec.beta
     if ns.antenna is not None:
-        antennas = tuple(parse_antenna(a) for a in ns.antenna)
+        antennas = parse_antennas(ns.antenna)
     elif interactive:
         antennas = _ask(
             ask,
             "antennas ID:X,Y[,Z] separated by spaces (empty: none)",
-            "",
-            lambda s: parse_antennas(s) if s else (),
+            lambda s: parse_antennas(s.split()),
+            (),
         )
     else:
         antennas = ()
-    antennas = tuple(replace(a, rss0=ns.rss0, beta=ns.beta) for a in antennas)
-    yaw_deg = None if yaw in ("centre", "center", None) else float(yaw)
+    antennas = tuple(replace(a, rss0=rss0, beta=beta) for a in antennas)
     camera = CameraSpec(
-        x=at[0], y=at[1], height=height, yaw_deg=yaw_deg, tilt_deg=tilt, hfov_deg=hfov,
+        x=at[0], y=at[1], height=height, yaw_deg=yaw, tilt_deg=tilt, hfov_deg=hfov,
         width=mask[0], height_px=mask[1],
     )  # fmt: skip
     return SiteSpec(site=site, area=area, step=step, camera=camera, antennas=antennas)
 
 
+# -- output files ---------------------------------------------------------------------------
+def check_out(path: str, *, force: bool, flag: str = "--out") -> Path:
+    """``path`` as a file to write: its directory exists, and it is new unless ``force``."""
+    out = Path(path)
+    if out.is_dir():
+        raise InputError(f"{flag} {out}: is a directory; expected a file name")
+    if not out.parent.is_dir():
+        raise InputError(f"{flag} {out}: the directory {out.parent} does not exist")
+    if out.exists() and not force:
+        raise InputError(f"{flag} {out}: the file exists; pass --force to overwrite it")
+    return out
+
+
+def _write(out: Path, text: str, flag: str = "--out") -> None:
+    try:
+        out.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{flag} {out}: cannot write the file: {exc.strerror}") from None
+
+
 # -- commands ---------------------------------------------------------------------------------
 def run_init(ns: argparse.Namespace) -> int:
-    out = Path(ns.out)
-    if out.exists() and not ns.force:
-        raise InputError(f"--out {out}: the file exists; pass --force to overwrite it")
+    out = check_out(ns.out, force=ns.force)  # before any question is asked
     site = starter_site(spec_from_args(ns, interactive=sys.stdin.isatty()))
+    cam = site.camera()
+    if ground_coverage(cam, site.ground) == 0.0:
+        blind = (
+            f"camera {cam.id} sees none of the ground area (check --camera-at, --camera-yaw, "
+            "--camera-tilt, --camera-hfov and --camera-height)"
+        )
+        if not ns.force:
+            raise InputError(f"{blind}; pass --force to write the site anyway")
+        print(f"warning: {blind}", file=sys.stderr)
     text = site.to_json()
     parse_site(json.loads(text), source=str(out))  # what is written loads back
-    out.write_text(text, encoding="utf-8")
+    _write(out, text)
     print(describe(site))
     print(f"wrote {out}", file=sys.stderr)
     return 0
 
 
 def run_calibrate(ns: argparse.Namespace) -> int:
-    pts = load_points(ns.points)
-    intr = pts.intrinsics
+    # every flag is checked before the (possibly slow) fit
     if ns.hfov is not None and ns.intrinsics is not None:
         raise InputError("--hfov, --intrinsics: give one of them, not both")
-    if ns.hfov is not None:
-        intr = Intrinsics.from_hfov(ns.hfov, pts.image)
-    elif ns.intrinsics is not None:
-        fx, fy, cx, cy = _floats(ns.intrinsics, 4, "--intrinsics")
-        intr = Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy)
-    cal = calibrate_camera(pts.world, pts.pixels, size=pts.image, intrinsics=intr)
+    if ns.site is None:
+        for flag, given in (("--out", ns.out), ("--camera", ns.camera), ("--force", ns.force)):
+            if given:
+                raise InputError(
+                    f"{flag}: only with --site (the site file whose camera gets the new P); "
+                    "without --site the command only prints P"
+                )
+    elif ns.out is None:
+        raise InputError("--out: required with --site (where to write the updated site)")
+    if ns.hfov is not None and not 0.0 < ns.hfov < 180.0:
+        raise InputError(f"--hfov: expected a field of view in degrees, in (0, 180), got {ns.hfov}")
+    given_intr = parse_intrinsics(ns.intrinsics) if ns.intrinsics is not None else None
+    mask = parse_size(ns.mask) if ns.mask is not None else None
+    out = check_out(ns.out, force=ns.force) if ns.out is not None else None
     site = load_site(ns.site) if ns.site else None
     cam = site.camera(ns.camera) if site is not None else None
-    mask = parse_size(ns.mask) if ns.mask else ((cam.width, cam.height) if cam else None)
+    if mask is None and cam is not None:
+        mask = (cam.width, cam.height)
+    pts = load_points(ns.points)
+    intr = pts.intrinsics
+    if ns.hfov is not None:
+        intr = Intrinsics.from_hfov(ns.hfov, pts.image)
+    elif given_intr is not None:
+        intr = given_intr
+    cal = calibrate_camera(pts.world, pts.pixels, size=pts.image, intrinsics=intr)
     P = cal.P if mask is None else rescale_P(cal.P, pts.image, mask)
     c = camera_center(cal.P)
     print(f"method: {cal.method}, {len(pts.points)} points")
@@ -229,21 +354,21 @@ def run_calibrate(ns: argparse.Namespace) -> int:
         print(
             "warning: the reprojection error is large; check the correspondences", file=sys.stderr
         )
-    if site is not None and cam is not None and mask is not None:
-        if ns.out is None:
-            raise InputError("--out: required with --site (where to write the updated site)")
+    if site is not None and cam is not None and mask is not None and out is not None:
         data = site.model_dump(mode="json", by_alias=True)
         for cd in data["cameras"]:
             if cd["id"] == cam.id:
                 cd.update(width=mask[0], height=mask[1], P=P.tolist())
-        new = parse_site(data, source=ns.out)
-        Path(ns.out).write_text(new.to_json(), encoding="utf-8")
-        print(f"wrote {ns.out} with camera {cam.id}'s new P", file=sys.stderr)
+        new = parse_site(data, source=str(out))
+        _write(out, new.to_json())
+        print(f"wrote {out} with camera {cam.id}'s new P", file=sys.stderr)
     return 0
 
 
 def run_show(ns: argparse.Namespace) -> int:
     site = load_site(ns.site)
+    if ns.plot:
+        check_plot_path(ns.plot)  # before anything is drawn
     print(describe(site))
     if ns.plot:
         print(f"wrote {plot_site(site, ns.plot)}", file=sys.stderr)
@@ -257,38 +382,32 @@ def register(subparsers: Any) -> None:
 
     i = sub.add_parser("init", help="write a starter site.json from flags (or questions on a TTY)")
     i.add_argument("--site", help="site id (a key-expression chunk), e.g. lab")
+    i.add_argument("--area", help="ground area X_MIN,Y_MIN,X_MAX,Y_MAX in metres")
+    i.add_argument("--step", help="grid step in metres, in (0, 5] (default 0.1)")
+    i.add_argument("--camera-at", help="camera position X,Y (default: the area's first corner)")
+    i.add_argument("--camera-height", help="camera height in metres, > 0 (default 3)")
+    i.add_argument("--camera-tilt", help="degrees below the horizon, in (-90, 90) (default 35)")
     i.add_argument(
-        "--area", type=_argtype(parse_area), help="ground area X_MIN,Y_MIN,X_MAX,Y_MAX in metres"
+        "--camera-hfov", help="horizontal field of view in degrees, in (0, 180) (default 90)"
     )
-    i.add_argument("--step", type=float, help="grid step in metres (default 0.1)")
     i.add_argument(
-        "--camera-at",
-        type=_argtype(parse_xy),
-        help="camera position X,Y (default: the area's first corner)",
+        "--camera-yaw", help="heading in degrees from +x, or 'centre' (default: the centre)"
     )
-    i.add_argument("--camera-height", type=float, help="camera height in metres (default 3)")
-    i.add_argument("--camera-tilt", type=float, help="degrees below the horizon (default 35)")
-    i.add_argument(
-        "--camera-hfov", type=float, help="horizontal field of view in degrees (default 90)"
-    )
-    i.add_argument("--camera-yaw", help="heading in degrees from +x (default: towards the centre)")
-    i.add_argument(
-        "--mask", type=_argtype(parse_size), help="mask size WIDTHxHEIGHT (default 160x120)"
-    )
+    i.add_argument("--mask", help="mask size WIDTHxHEIGHT, 1 to 4096 px each (default 160x120)")
     i.add_argument(
         "--antenna",
         action="append",
         metavar="ID:X,Y[,Z]",
         help="an antenna (repeatable; z defaults to 2.5 m)",
     )
-    i.add_argument(
-        "--rss0", type=float, default=-55.0, help="antennas' RSS at 1 m, dBm (default -55)"
-    )
-    i.add_argument(
-        "--beta", type=float, default=3.5, help="antennas' path-loss exponent (default 3.5)"
-    )
+    i.add_argument("--rss0", help="antennas' RSS at 1 m, dBm, -120 to 0 (default -55)")
+    i.add_argument("--beta", help="antennas' path-loss exponent, in (1, 6] (default 3.5)")
     i.add_argument("--out", default="site.json", help="file to write (default site.json)")
-    i.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    i.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite --out if it exists; write a camera that sees none of the ground",
+    )
     i.set_defaults(func=run_init)
 
     c = sub.add_parser("calibrate-camera", help="compute P from world↔pixel correspondences")
@@ -303,7 +422,8 @@ def register(subparsers: Any) -> None:
     )
     c.add_argument("--site", help="a site file whose camera gets the new P (with --out)")
     c.add_argument("--camera", help="which camera of --site (default: the first)")
-    c.add_argument("--out", help="where to write the updated site")
+    c.add_argument("--out", help="where to write the updated site (with --site)")
+    c.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     c.set_defaults(func=run_calibrate)
 
     s = sub.add_parser("show", help="describe a site; --plot draws its top view")

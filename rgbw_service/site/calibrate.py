@@ -31,6 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from rgbw_service.errors import InputError, SiteError, format_validation_error
 from rgbw_service.site.camera import normalized_P, project
+from rgbw_service.site.model import StrictFloat, StrictInt
 
 POINTS_SCHEMA = "rgbw.calib-points/1"
 _FLAT = 1e-3  # relative singular value below which a point set counts as flat (line, plane)
@@ -41,17 +42,17 @@ class _Frozen(BaseModel):
 
 
 class ImageSize(_Frozen):
-    width: int = Field(gt=0, le=16384)
-    height: int = Field(gt=0, le=16384)
+    width: StrictInt = Field(gt=0, le=16384)
+    height: StrictInt = Field(gt=0, le=16384)
 
 
 class Intrinsics(_Frozen):
     """Pinhole intrinsics in pixels of the measurement image (no skew, no distortion)."""
 
-    fx: float = Field(gt=0.0)
-    fy: float = Field(gt=0.0)
-    cx: float
-    cy: float
+    fx: StrictFloat = Field(gt=0.0)
+    fy: StrictFloat = Field(gt=0.0)
+    cx: StrictFloat
+    cy: StrictFloat
 
     @property
     def K(self) -> np.ndarray:
@@ -68,8 +69,8 @@ class Intrinsics(_Frozen):
 
 
 class Correspondence(_Frozen):
-    world: tuple[float, float, float] = Field(description="x, y, z in metres")
-    pixel: tuple[float, float] = Field(description="u, v in pixels of the image")
+    world: tuple[StrictFloat, StrictFloat, StrictFloat] = Field(description="x, y, z in metres")
+    pixel: tuple[StrictFloat, StrictFloat] = Field(description="u, v in pixels of the image")
     label: str | None = None
 
 
@@ -99,6 +100,11 @@ def load_points(path: str | Path) -> PointsFile:
         data = json.loads(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise SiteError(f"{p}: cannot read the points file: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise SiteError(
+            f"{p}: not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset "
+            f"{exc.start}); a points file is UTF-8 JSON"
+        ) from None
     except json.JSONDecodeError as exc:
         raise SiteError(f"{p}: not valid JSON: {exc.msg} at line {exc.lineno}") from None
     if isinstance(data, dict) and data.get("schema") != POINTS_SCHEMA:

@@ -20,8 +20,10 @@ import numpy as np
 from pydantic import (
     AfterValidator,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
+    Strict,
     ValidationError,
     field_validator,
     model_validator,
@@ -36,17 +38,51 @@ SCHEMA = "rgbw.site/1"
 _CHUNK = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.:\-]*$")
 
 
+KEY_CHUNK_RULE = (
+    "a non-empty key-expression chunk of letters, digits and '_.:-' "
+    "(not starting with '.', ':' or '-')"
+)
+"""What :func:`is_key_chunk` accepts, in words (for error messages)."""
+
+
+def is_key_chunk(value: str) -> bool:
+    """Whether ``value`` can be a site, camera or antenna id (one key-expression chunk)."""
+    return bool(_CHUNK.match(value))
+
+
 def _key_chunk(value: str) -> str:
-    if not _CHUNK.match(value):
-        raise ValueError(
-            "must be a non-empty key-expression chunk of letters, digits and '_.:-' "
-            f"(not starting with '.', ':' or '-'), got {value!r}"
-        )
+    if not is_key_chunk(value):
+        # the offending value is shown by format_validation_error's "(got …)"
+        raise ValueError(f"must be {KEY_CHUNK_RULE}")
     return value
 
 
-KeyChunk = Annotated[str, AfterValidator(_key_chunk)]
+# Strict scalars: a site file's numbers must be JSON numbers (an integer is fine where a float is
+# expected, as JSON writers emit 2 for 2.0, and 160.0 is a whole number of pixels), never strings
+# or booleans; pydantic's lax mode would turn "1.5" into 1.5 and true into 1. Containers stay lax
+# so that JSON arrays fill tuples.
+StrictFloat = Annotated[float, Strict()]
+
+
+def _whole_number(value: object) -> object:
+    # JSON has one number type and JSON Schema counts 160.0 as an integer: accept it, but not
+    # strings, booleans or fractions
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+StrictInt = Annotated[int, Strict(), BeforeValidator(_whole_number)]
+KeyChunk = Annotated[str, Strict(), AfterValidator(_key_chunk)]
 """An identifier that is used as one chunk of a Zenoh key expression."""
+
+
+def _some_cameras(cameras: tuple[Camera, ...]) -> tuple[Camera, ...]:
+    # an AfterValidator rather than Field(min_length=1): it runs only when every camera is
+    # valid, so a bad camera is not followed by a spurious "at least 1 item" error
+    if not cameras:
+        raise ValueError("at least one camera is needed")
+    return cameras
 
 
 class _Frozen(BaseModel):
@@ -56,11 +92,11 @@ class _Frozen(BaseModel):
 class Ground(_Frozen):
     """The rectangular ground area and its discretisation into grid cells of side ``step``."""
 
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-    step: float = Field(gt=0.0, le=5.0, description="grid cell side, metres")
+    x_min: StrictFloat
+    x_max: StrictFloat
+    y_min: StrictFloat
+    y_max: StrictFloat
+    step: StrictFloat = Field(gt=0.0, le=5.0, description="grid cell side, metres")
 
     @model_validator(mode="after")
     def _check_extent(self) -> Ground:
@@ -91,20 +127,20 @@ class Ground(_Frozen):
 class Person(_Frozen):
     """The person model of the dictionary (§4.2): a standing box of this height and width."""
 
-    height: float = Field(gt=0.5, le=2.5, description="metres")
-    width: float = Field(gt=0.1, le=1.5, description="metres")
+    height: StrictFloat = Field(gt=0.5, le=2.5, description="metres")
+    width: StrictFloat = Field(gt=0.1, le=1.5, description="metres")
 
 
 class Camera(_Frozen):
     """A camera, described at the resolution of the foreground mask it publishes."""
 
     id: KeyChunk
-    width: int = Field(gt=0, le=4096, description="mask width, pixels")
-    height: int = Field(gt=0, le=4096, description="mask height, pixels")
+    width: StrictInt = Field(gt=0, le=4096, description="mask width, pixels")
+    height: StrictInt = Field(gt=0, le=4096, description="mask height, pixels")
     P: tuple[
-        tuple[float, float, float, float],
-        tuple[float, float, float, float],
-        tuple[float, float, float, float],
+        tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat],
+        tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat],
+        tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat],
     ] = Field(description="3×4 projection matrix, world (x, y, z, 1) to pixel (u, v, 1)")
 
     @field_validator("P")
@@ -127,11 +163,11 @@ class Antenna(_Frozen):
     """An antenna (a beacon or a gateway radio) and its nominal path-loss law (Eq. 2)."""
 
     id: KeyChunk
-    x: float
-    y: float
-    z: float = Field(ge=0.0, le=50.0, description="height above the ground, metres")
-    rss0: float = Field(ge=-120.0, le=0.0, description="RSS at r0 = 1 m, dBm")
-    beta: float = Field(gt=1.0, le=6.0, description="path-loss exponent")
+    x: StrictFloat
+    y: StrictFloat
+    z: StrictFloat = Field(ge=0.0, le=50.0, description="height above the ground, metres")
+    rss0: StrictFloat = Field(ge=-120.0, le=0.0, description="RSS at r0 = 1 m, dBm")
+    beta: StrictFloat = Field(gt=1.0, le=6.0, description="path-loss exponent")
 
 
 class Site(_Frozen):
@@ -141,7 +177,7 @@ class Site(_Frozen):
     site: KeyChunk
     ground: Ground
     person: Person
-    cameras: tuple[Camera, ...] = Field(min_length=1)
+    cameras: Annotated[tuple[Camera, ...], AfterValidator(_some_cameras)]
     antennas: tuple[Antenna, ...] = Field(default=())
 
     model_config = ConfigDict(
@@ -221,6 +257,11 @@ def load_site(path: str | Path) -> Site:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise SiteError(f"{p}: cannot read the site file: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise SiteError(
+            f"{p}: not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset "
+            f"{exc.start}); a site file is UTF-8 JSON"
+        ) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -123,21 +124,56 @@ def describe(site: Site) -> str:
     return "\n".join(lines)
 
 
-def plot_site(site: Site, path: str | Path, *, dpi: int = 120) -> Path:
-    """Draw the top view (ground, grid, camera footprints, antennas) to an image file.
-
-    The file type follows the suffix (``.png``, ``.svg``, ``.pdf``). Needs matplotlib (the
-    ``plot`` extra).
-    """
+def _pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend; InputError when matplotlib is not installed."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        from matplotlib.patches import Rectangle
     except ImportError:
         raise InputError("--plot needs matplotlib: pip install 'rgbw[plot]'") from None
+    return plt
+
+
+def check_plot_path(path: str | Path, *, name: str = "--plot") -> Path:
+    """Check, before drawing, that :func:`plot_site` can write ``path``.
+
+    Its directory must exist and its suffix must be a format matplotlib writes (``.png``,
+    ``.svg``, ``.pdf``, …). Raises InputError naming ``name`` (the flag) otherwise.
+    """
     out = Path(path)
+    _pyplot()
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    # .pgf is left out: matplotlib writes it only with a LaTeX installation
+    formats = sorted(set(FigureCanvasBase.get_supported_filetypes()) - {"pgf"})
+    suffix = out.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise InputError(
+            f"{name}: expected a file name ending in .png, .svg or .pdf (or another format "
+            f"matplotlib writes: {', '.join('.' + f for f in formats)}), got {str(path)!r}"
+        )
+    if out.is_dir():
+        raise InputError(f"{name}: expected a file name, got the directory {str(path)!r}")
+    parent = out.parent
+    if not parent.is_dir():
+        raise InputError(
+            f"{name}: the directory {str(parent)!r} does not exist (got {str(path)!r})"
+        )
+    return out
+
+
+def plot_site(site: Site, path: str | Path, *, dpi: int = 120) -> Path:
+    """Draw the top view (ground, grid, camera footprints, antennas) to an image file.
+
+    The file type follows the suffix (``.png``, ``.svg``, ``.pdf``; :func:`check_plot_path`).
+    Needs matplotlib (the ``plot`` extra).
+    """
+    out = check_plot_path(path)
+    plt = _pyplot()
+    from matplotlib.patches import Rectangle
+
     g = site.ground
     grid = GroundGrid(g)
     fig, ax = plt.subplots(figsize=(7, 7))
@@ -187,7 +223,10 @@ def plot_site(site: Site, path: str | Path, *, dpi: int = 120) -> Path:
         ax.set_ylabel("y (m)")
         ax.set_title(f"site {site.site}: top view (shaded: where the camera sees the feet)")
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize="small")
-        fig.savefig(out, dpi=dpi, bbox_inches="tight")
+        try:
+            fig.savefig(out, dpi=dpi, bbox_inches="tight")
+        except OSError as exc:
+            raise InputError(f"--plot: cannot write {str(out)!r}: {exc.strerror}") from None
     finally:
         plt.close(fig)
     return out

@@ -1,0 +1,83 @@
+"""rgbw simulate: a site it cannot simulate, bad output paths and video flags are refused
+before anything is simulated."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rgbw_service.cli.main import main
+from rgbw_service.site.default import default_site
+
+
+def _site(path: Path, antennas: int) -> Path:
+    data = json.loads(default_site().to_json())
+    base = data["antennas"][0]
+    data["antennas"] = [dict(base, id=f"A{i}", x=float(i)) for i in range(antennas)]
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    assert main(["simulate", "--seconds", "0.2", *argv]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    return err
+
+
+@pytest.mark.parametrize("antennas", [0, 5])
+def test_site_antenna_count_names_the_site(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], antennas: int
+) -> None:
+    site = _site(tmp_path / "s.json", antennas)
+    err = _fails(["--site", str(site), "-o", str(tmp_path / "rec")], capsys)
+    assert f"--site {site}: the simulator simulates sites with 1 to 4 antennas" in err
+    assert f"this site lists {antennas}" in err and "--antennas" not in err
+    assert not (tmp_path / "rec").exists()
+
+
+def test_output_that_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "truth.csv"
+    f.write_text("t\n")
+    assert "-o/--output" in _fails(["-o", str(f)], capsys)
+    assert "-o/--output" in _fails(["-o", str(f / "sub")], capsys)
+    assert f.read_text() == "t\n"
+
+
+@pytest.mark.parametrize(
+    ("video", "expected"),
+    [
+        ("v.txt", "--video: expected a file name ending in .avi or .mkv"),
+        ("v", "--video: expected a file name ending in .avi or .mkv"),
+        ("file/v.avi", "is a file, not a directory"),
+    ],
+)
+def test_video_path_is_checked_before_simulating(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], video: str, expected: str
+) -> None:
+    (tmp_path / "file").write_text("")
+    rec = tmp_path / "rec"
+    assert expected in _fails(["-o", str(rec), "--video", str(tmp_path / video)], capsys)
+    assert not rec.exists()
+
+
+def test_video_flags_without_video_and_too_large_a_scale(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = tmp_path / "rec"
+    err = _fails(["-o", str(rec), "--video-scale", "2"], capsys)
+    assert "--video-scale: only with --video" in err
+    err = _fails(["-o", str(rec), "--video-lead-in", "2"], capsys)
+    assert "--video-lead-in: only with --video" in err
+    err = _fails(
+        ["-o", str(rec), "--video", str(tmp_path / "v.avi"), "--video-scale", "30"], capsys
+    )
+    assert "--video-scale: 30 × the mask size 160×120" in err
+    assert not rec.exists()
+
+
+def test_people_limit_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    err = _fails(["--people", "61", "-o", str(tmp_path / "rec")], capsys)
+    assert "--people: input should be less than or equal to 60 (got 61)" in err
