@@ -27,8 +27,13 @@ unit: $(STAMP)
 
 test: lint typecheck unit
 
+# Every benchmark of `rgbw bench`, each with its default settings.
 bench: $(STAMP)
-	$(BIN)/rgbw bench all
+	$(BIN)/rgbw bench rings
+	$(BIN)/rgbw bench track
+	$(BIN)/rgbw bench localize
+	$(BIN)/rgbw bench serve
+	$(BIN)/rgbw bench gil
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build *.egg-info

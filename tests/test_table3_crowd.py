@@ -74,3 +74,21 @@ def test_table3_simulates_the_overridden_crowd(tmp_path: Path) -> None:
     assert a["spacings"] > 0 and b["spacings"] > 0
     # a stronger, longer-ranged repulsion keeps people further apart
     assert b["spacing_median"] > a["spacing_median"] + 0.2
+
+
+@pytest.mark.parametrize(
+    ("detector", "message"),
+    [
+        ("bogus", r"--detector: unknown method 'bogus'"),
+        ("noisy-truth:0.1:3", r"--detector noisy-truth:0\.1:3: MISS: expected a miss share"),
+    ],
+)
+def test_table3_refuses_a_bad_detector_before_simulating(
+    tmp_path: Path, detector: str, message: str
+) -> None:
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    args = p.parse_args(["--detector", detector, "--workdir", str(tmp_path / "w")])
+    with pytest.raises(InputError, match=message):
+        run_table3(args)
+    assert not (tmp_path / "w").exists()  # nothing was simulated

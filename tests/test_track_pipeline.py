@@ -85,7 +85,9 @@ def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixt
         "accuracy_when_tracked",
         "mean_confidence_after_10s",
         "calibration_error_after_10s",
+        "left_out",
     }
+    assert out["left_out"] == {}  # the readings the recording's scan left out, by reason
     assert out["method"] == "hungarian"
     # the anchor methods report confidence 1 for every answer
     assert out["mean_confidence_after_10s"] in (1.0, None)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import tempfile
@@ -31,6 +32,7 @@ import numpy as np
 
 from rgbw_service.bench.machine import machine_info
 from rgbw_service.cli import plugins
+from rgbw_service.errors import InputError
 from rgbw_service.evaluation import iter_frames
 from rgbw_service.localize.cascade import cascade
 from rgbw_service.localize.localizer import SparseLocalizer
@@ -80,7 +82,28 @@ def _build(step: float, model: RadioModel, method: str) -> tuple[float, float, S
     return dt, peak, loc
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad flags before the calibration walk is simulated."""
+    for flag, n in (("--frames", args.frames), ("--ref-frames", args.ref_frames)):
+        if n < 1:
+            raise InputError(f"{flag}: expected a number of frames ≥ 1, got {n}")
+    for n in args.people:
+        if not 1 <= n <= 60:
+            raise InputError(f"--people: expected numbers of people in [1, 60], got {n}")
+    steps = [("--steps", st) for st in args.steps]
+    if args.ref_step is not None:
+        steps.append(("--ref-step", args.ref_step))
+    for flag, st in steps:
+        if not (math.isfinite(st) and st > 0):
+            raise InputError(f"{flag}: expected a positive grid step in metres, got {st}")
+    if not (math.isfinite(args.calibration_seconds) and args.calibration_seconds > 0):
+        raise InputError(
+            f"--calibration-seconds: expected a positive duration, got {args.calibration_seconds}"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
+    check_args(args)
     out: dict[str, Any] = {"machine": machine_info()}
     with tempfile.TemporaryDirectory(prefix="rgbw-bench-") as tmp:
         wd = Path(tmp)

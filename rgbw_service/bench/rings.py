@@ -9,15 +9,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 
 import numpy as np
+from pydantic import ValidationError
 
 from rgbw_service.bench.machine import machine_info, machine_line
 from rgbw_service.cli import plugins
+from rgbw_service.errors import InputError
 from rgbw_service.radio.rings import Ring, RingRasterizer, center_of_mass_spread
 from rgbw_service.site.default import default_site
 from rgbw_service.site.grid import GroundGrid
+
+WARM_UP = 3
+"""Frames run before the timed ones (distance maps are cached on first use)."""
 
 
 def frame_rings(rng: np.random.Generator, antennas: np.ndarray, devices: int) -> list[list[Ring]]:
@@ -42,11 +48,24 @@ def frame_rings(rng: np.random.Generator, antennas: np.ndarray, devices: int) ->
 
 
 def run_bench(*, devices: int, step: float, frames: int, seed: int) -> dict[str, object]:
-    site = default_site(step=step)
+    """Time ``frames`` frames (≥ 1), after :data:`WARM_UP` frames that are not timed."""
+    if frames < 1:
+        raise InputError(f"--frames: expected a number of frames ≥ 1, got {frames}")
+    if devices < 1:
+        raise InputError(f"--devices: expected a number of devices ≥ 1, got {devices}")
+    if not (math.isfinite(step) and step > 0):
+        raise InputError(f"--step: expected a positive grid step in metres, got {step}")
+    if seed < 0:
+        raise InputError(f"--seed: expected an integer ≥ 0, got {seed}")
+    try:
+        site = default_site(step=step)
+    except ValidationError as exc:
+        msg = exc.errors(include_url=False)[0]["msg"].removeprefix("Value error, ")
+        raise InputError(f"--step: {msg[0].lower() + msg[1:]} (got {step})") from None
     grid = GroundGrid(site.ground)
     ras = RingRasterizer(grid)
     rng = np.random.default_rng(seed)
-    work = [frame_rings(rng, site.antenna_xy, devices) for _ in range(frames)]
+    work = [frame_rings(rng, site.antenna_xy, devices) for _ in range(WARM_UP + frames)]
     times = []
     for k, rings in enumerate(work):
         t0 = time.perf_counter()
@@ -56,7 +75,7 @@ def run_bench(*, devices: int, step: float, frames: int, seed: int) -> dict[str,
             center_of_mass_spread(grid, img)
             W += img
         dt = time.perf_counter() - t0
-        if k >= 3:  # warm-up: distance maps are cached on first use
+        if k >= WARM_UP:  # warm-up: distance maps are cached on first use
             times.append(dt)
     ms = np.array(times) * 1000.0
     return {
@@ -74,7 +93,9 @@ def run_bench(*, devices: int, step: float, frames: int, seed: int) -> dict[str,
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--devices", type=int, default=30, help="devices per frame")
     p.add_argument("--step", type=float, default=0.1, help="grid step, m")
-    p.add_argument("--frames", type=int, default=200, help="frames timed")
+    p.add_argument(
+        "--frames", type=int, default=200, help=f"frames timed (+{WARM_UP} warm-up, not timed)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print JSON")
 

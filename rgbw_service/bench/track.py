@@ -20,6 +20,7 @@ import numpy as np
 
 from rgbw_service.bench.machine import machine_info, machine_line
 from rgbw_service.cli import plugins
+from rgbw_service.errors import InputError
 from rgbw_service.radio.rings import Ring
 from rgbw_service.site.default import default_site
 from rgbw_service.track.identity.base import Observation
@@ -28,11 +29,23 @@ from rgbw_service.track.pipeline import LOCALIZER_IDENTITY, LOCALIZER_TRACKING
 from rgbw_service.track.tracker import Tracker
 
 FPS = 15.0
+WARM_UP = 30
+"""Frames run before the timed ones."""
 
 
 def run_bench(
     *, people: int, devices: int, frames: int, seed: int, params: str = "clean"
 ) -> dict[str, object]:
+    """Run ``frames`` frames; the first :data:`WARM_UP` are not timed (so ``frames`` must be
+    larger: the CLI's ``--frames`` counts the timed ones)."""
+    if frames <= WARM_UP:
+        raise InputError(f"--frames: expected a number of timed frames ≥ 1, got {frames - WARM_UP}")
+    if people < 1:
+        raise InputError(f"--people: expected a number of people ≥ 1, got {people}")
+    if devices < 0:
+        raise InputError(f"--devices: expected a number of devices ≥ 0, got {devices}")
+    if seed < 0:
+        raise InputError(f"--seed: expected an integer ≥ 0, got {seed}")
     site = default_site()
     rng = np.random.default_rng(seed)
     xy = rng.uniform(1.0, 7.0, (people, 2))
@@ -67,7 +80,7 @@ def run_bench(
         ident.observe(t, obs, tracks)
         ident.assign(t, tracks)
         t2 = time.perf_counter()
-        if k >= 30:  # warm-up: tracks are confirmed, every device heard
+        if k >= WARM_UP:  # warm-up: tracks are confirmed, every device heard
             times.append(t2 - t0)
             t_track.append(t1 - t0)
     ms = np.array(times) * 1000.0
@@ -86,7 +99,9 @@ def run_bench(
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--people", type=int, default=12)
     p.add_argument("--devices", type=int, default=30)
-    p.add_argument("--frames", type=int, default=600, help="frames timed (+30 warm-up)")
+    p.add_argument(
+        "--frames", type=int, default=600, help=f"frames timed (+{WARM_UP} warm-up, not timed)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--params",
@@ -101,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     res = run_bench(
         people=args.people,
         devices=args.devices,
-        frames=args.frames + 30,
+        frames=args.frames + WARM_UP,
         seed=args.seed,
         params=args.params,
     )

@@ -7,10 +7,14 @@ bound regressors, fingerprints) is written as ``rgbw.radio-model/1`` (``docs/rad
 from __future__ import annotations
 
 import argparse
+import os
+import sys
+import time
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from rgbw_service.errors import InputError
 from rgbw_service.radio.model import ModelParams, fit_model
 from rgbw_service.radio.samples import labelled_samples
 from rgbw_service.recording.reader import Recording
@@ -38,14 +42,50 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad flags and an output that cannot be written, before the fit."""
+    if args.lags < 1:
+        raise InputError(f"--lags: expected a number of time steps ≥ 1, got {args.lags}")
+    if args.window_ms <= 0:
+        raise InputError(f"--window-ms: expected a positive number of ms, got {args.window_ms}")
+    if args.seed < 0:
+        raise InputError(f"--seed: expected an integer ≥ 0, got {args.seed}")
+    out: Path = args.output
+    parent = out.parent
+    if out.is_dir():
+        raise InputError(f"--output {out}: is a directory (expected a model file to write)")
+    if not parent.is_dir():
+        raise InputError(f"--output {out}: the directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"--output {out}: the directory {parent} is not writable")
+
+
 def run(args: argparse.Namespace) -> int:
+    check_args(args)
     rec = Recording(args.recording)
     counters: Counter[str] = Counter()
     samples = labelled_samples(rec, counters=counters)
     params = ModelParams(
         lags=args.lags, window_ms=args.window_ms, svc_grid=args.grid, seed=args.seed
     )
-    model = fit_model(rec.site, samples, params)
+    # The fit is the long part (the SVMs' grid search) and reports no steps: say what runs.
+    tty = sys.stderr.isatty()
+    if tty:
+        grid = ", choosing the SVMs' C and γ" if args.grid else ""
+        print(
+            f"calibrate: fitting {len(rec.site.antennas)} antennas on {len(samples)} samples"
+            f"{grid} ...",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+    t0, done = time.monotonic(), ""
+    try:
+        model = fit_model(rec.site, samples, params)
+        done = f" {time.monotonic() - t0:.1f} s"
+    finally:
+        if tty:  # end the line, also before an error message
+            print(done, file=sys.stderr)
     model.save(args.output)
     print(f"fitted on {len(samples)} samples of site {rec.site.site!r} → {args.output}")
     for j, a in enumerate(model.antenna_ids):

@@ -9,6 +9,10 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
+
+from rgbw_service.errors import InputError
+
 
 def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
@@ -33,9 +37,27 @@ def _f(v: float) -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1%}"
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad flags before the demo simulates anything."""
+    from rgbw_service.methods import registry
+    from rgbw_service.sim import SimConfig
+
+    try:
+        SimConfig(people=args.people, seconds=args.seconds, seed=args.seed)
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        flag = "--" + str(err["loc"][0]) if err["loc"] else "--people"
+        msg = err["msg"].removeprefix("Value error, ")
+        raise InputError(f"{flag}: {msg[0].lower() + msg[1:]} (got {err.get('input')!r})") from None
+    registry.get(args.method)
+    if args.output.exists() and not args.output.is_dir():
+        raise InputError(f"--output {args.output}: not a directory (the pictures go there)")
+
+
 def run(args: argparse.Namespace) -> int:
     from rgbw_service.demo.live import run_demo
 
+    check_args(args)
     with tempfile.TemporaryDirectory(prefix="rgbw-demo-") as tmp:
         res = run_demo(
             Path(tmp),

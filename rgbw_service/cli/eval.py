@@ -5,15 +5,25 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rgbw_service.errors import InputError
+import numpy as np
+
+from rgbw_service.cli.progress import Progress
+from rgbw_service.errors import InputError, RecordingError
 from rgbw_service.evaluation.breakdown import Breakdown
-from rgbw_service.evaluation.runner import evaluate
+from rgbw_service.evaluation.localization import PAPER_THRESHOLD_M
+from rgbw_service.evaluation.runner import RecordingScan, evaluate, scan_recording
 from rgbw_service.methods import registry
-from rgbw_service.recording.reader import Recording
-from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
+from rgbw_service.radio.trilateration import MIN_ANTENNAS
+from rgbw_service.recording.reader import Recording, TruthFrame
+from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
+
+# Flags of the localization task only (given with --task identity, they are refused).
+_LOCALIZATION_ONLY = ("window_ms", "threshold", "tracked", "breakdown")
 
 
 def register(sub: Any) -> None:
@@ -36,12 +46,23 @@ def register(sub: Any) -> None:
     p.add_argument("--method", required=True, help="method name (see above)")
     p.add_argument(
         "--detector",
-        default="cascade",
-        help="identity task: localization method giving the detections (or noisy-truth)",
+        default=None,
+        help="identity task: localization method giving the detections (default cascade), or "
+        "noisy-truth[:SD:MISS] (truth with SD m of noise and a MISS share of misses)",
     )
     p.add_argument("--model", type=Path, default=None, help="fitted radio model (rgbw calibrate)")
-    p.add_argument("--window-ms", type=int, default=DEFAULT_WINDOW_MS, help="RSS window, ms")
-    p.add_argument("--threshold", type=float, default=1.0, help="true-positive distance, m")
+    p.add_argument(
+        "--window-ms",
+        type=int,
+        default=None,
+        help=f"localization task: RSS window, ms (default {DEFAULT_WINDOW_MS})",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help=f"localization task: true-positive distance, m (default {PAPER_THRESHOLD_M:g})",
+    )
     p.add_argument(
         "--tracked",
         metavar="IDENTITY",
@@ -77,36 +98,114 @@ def _json_safe(v: Any) -> Any:
     return v
 
 
-def run(args: argparse.Namespace) -> int:
-    rec = Recording(args.recording)
+def _check_args(args: argparse.Namespace) -> None:
+    """Refuse bad or inapplicable flags before any work."""
     if args.task == "identity":
-        return _run_identity(rec, args)
+        from rgbw_service.track.pipeline import METHODS
+
+        given = [n for n in _LOCALIZATION_ONLY if getattr(args, n) not in (None, False)]
+        if given:
+            flags = ", ".join("--" + n.replace("_", "-") for n in given)
+            raise InputError(f"{flags}: not applicable to --task identity (localization task only)")
+        if args.method not in METHODS:
+            raise InputError(
+                f"--method: expected one of {', '.join(METHODS)} for --task identity, "
+                f"got {args.method!r}"
+            )
+        if args.model is None:
+            raise InputError(
+                "--model: the identity task needs a fitted radio model (rgbw calibrate)"
+            )
+        _check_detector(args.detector or "cascade")
+        return
+    registry.get(args.method)  # an unknown --method is refused before the recording is read
+    if args.detector is not None:
+        raise InputError("--detector: not applicable to --task localization (identity task only)")
+    if args.tracked is not None and args.model is None:
+        raise InputError("--model: --tracked needs a fitted radio model (rgbw calibrate)")
+    if args.window_ms is not None and args.window_ms <= 0:
+        raise InputError(f"--window-ms: expected a positive number of ms, got {args.window_ms}")
+    if args.threshold is not None and not (math.isfinite(args.threshold) and args.threshold > 0):
+        raise InputError(
+            f"--threshold: expected a positive distance in metres, got {args.threshold}"
+        )
+
+
+def _check_detector(detector: str) -> None:
+    from rgbw_service.track.evaluate import is_noisy_truth, noisy_truth
+
+    if is_noisy_truth(detector):
+        noisy_truth(detector)  # checks SD and MISS
+    elif detector not in registry.available():
+        known = ", ".join(registry.available())
+        raise InputError(
+            f"--detector: unknown method {detector!r} (known: {known}, noisy-truth[:SD:MISS])"
+        )
+
+
+def _scan(rec: Recording) -> RecordingScan:
+    """Frames and left-out readings of the recording; one without frames is refused."""
+    scan = scan_recording(rec)
+    if scan.frames == 0:
+        raise RecordingError(
+            f"{rec.directory}: the recording has no frames of camera "
+            f"{rec.site.camera(None).id!r} to score"
+        )
+    return scan
+
+
+def _print_left_out(left_out: Mapping[str, int]) -> None:
+    """The readings left out, on stderr (as ``rgbw calibrate`` lists them)."""
+    for k, v in sorted(left_out.items()):
+        print(f"left out: {k}: {v}", file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    _check_args(args)
+    rec = Recording(args.recording)
+    scan = _scan(rec)
+    if args.task == "identity":
+        return _run_identity(rec, args, scan)
+    if args.method == "trilateration" and len(rec.site.antennas) < MIN_ANTENNAS:
+        print(
+            f"rgbw eval: warning: trilateration needs ≥ {MIN_ANTENNAS} antennas, site "
+            f"{rec.site.site!r} has {len(rec.site.antennas)}: it will detect nobody",
+            file=sys.stderr,
+        )
     if args.tracked is not None:
         from rgbw_service.serve.engine import EngineLocalizer, build_engine
 
-        if args.model is None:
-            raise InputError("--model: --tracked needs a fitted radio model (rgbw calibrate)")
         engine = build_engine(rec.site, method=args.method, model=args.model, identity=args.tracked)
         loc: Any = EngineLocalizer(engine)
         name = f"{args.method}+{args.tracked}"
     else:
         loc = registry.build(args.method, rec.site, args.model)
         name = args.method
-    bd = Breakdown(rec.site, threshold=args.threshold) if args.breakdown else None
-    res = evaluate(
-        rec,
-        loc,
-        method=name,
-        window_ms=args.window_ms,
-        threshold=args.threshold,
-        on_frame=None if bd is None else (lambda fb, det, tf: bd.add(det, tf.people_xy())),
-    )
+    threshold = PAPER_THRESHOLD_M if args.threshold is None else args.threshold
+    bd = Breakdown(rec.site, threshold=threshold) if args.breakdown else None
+    with Progress(scan.frames, "eval") as progress:
+
+        def on_frame(fb: FrameBundle, det: np.ndarray, tf: TruthFrame) -> None:
+            if bd is not None:
+                bd.add(det, tf.people_xy())
+            progress.update(1)
+
+        res = evaluate(
+            rec,
+            loc,
+            method=name,
+            window_ms=DEFAULT_WINDOW_MS if args.window_ms is None else args.window_ms,
+            threshold=threshold,
+            on_frame=on_frame,
+        )
     out: dict[str, Any] = res.as_dict()
     if bd is not None:
         out.update(bd.as_dict())
+    out["left_out"] = dict(sorted(scan.left_out.items()))
     if args.json:
         print(json.dumps(_json_safe(out)))
     else:
+        left_out = out.pop("left_out")
         for k, v in out.items():
             if isinstance(v, dict):
                 print(f"{k}: " + ", ".join(f"{kk}={_fmt(vv)}" for kk, vv in v.items()))
@@ -116,22 +215,30 @@ def run(args: argparse.Namespace) -> int:
                     print("  " + ", ".join(f"{kk}={_fmt(vv)}" for kk, vv in row.items()))
             else:
                 print(f"{k}: {_fmt(v)}")
+        _print_left_out(left_out)
     return 0
 
 
-def _run_identity(rec: Recording, args: argparse.Namespace) -> int:
-    from rgbw_service.track.evaluate import identity_summary, run_recording
-    from rgbw_service.track.pipeline import METHODS
+def _run_identity(rec: Recording, args: argparse.Namespace, scan: RecordingScan) -> int:
+    from rgbw_service.track.evaluate import identity_summary, is_noisy_truth, run_recording
 
-    if args.method not in METHODS:
-        raise InputError(f"--method: expected one of {', '.join(METHODS)} for --task identity")
-    if args.model is None:
-        raise InputError("--model: the identity task needs a fitted radio model (rgbw calibrate)")
-    run_ = run_recording(rec, model=args.model, detector=args.detector, methods=(args.method,))
+    detector = args.detector or "cascade"
+    # a localizer runs over every frame first, then the tracker and the identity method
+    passes = 1 if is_noisy_truth(detector) else 2
+    with Progress(passes * scan.frames, "eval") as progress:
+        run_ = run_recording(
+            rec,
+            model=args.model,
+            detector=detector,
+            methods=(args.method,),
+            progress=lambda: progress.update(1),
+        )
     out = identity_summary(run_, args.method)
+    left_out = dict(sorted(scan.left_out.items()))
     if args.json:
-        print(json.dumps(_json_safe(out)))
+        print(json.dumps(_json_safe({**out, "left_out": left_out})))
     else:
         for k, v in out.items():
             print(f"{k}: {_fmt(v)}")
+        _print_left_out(left_out)
     return 0

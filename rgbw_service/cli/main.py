@@ -62,6 +62,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RgbwError as exc:
         print(f"rgbw {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        # Last resort for the user's environment (a file that vanished, a full disk, no
+        # permission): commands check what they can before the work; -vv shows the traceback.
+        logging.getLogger(__name__).debug("OSError", exc_info=True)
+        where = f"{exc.filename}: " if exc.filename is not None else ""
+        print(f"rgbw {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"rgbw {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,8 +16,10 @@ from rgbw_service.evaluation.localization import (
     LocalizationTally,
 )
 from rgbw_service.methods.base import Localizer
+from rgbw_service.radio.samples import clean_sample
 from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle, bundle_frames
+from rgbw_service.wire.codec import FgFrame, RssSample
 
 
 @dataclass
@@ -44,6 +47,33 @@ def iter_frames(
     """The recording's frames of one camera (the site's first by default), bundled with RSS."""
     cam = recording.site.camera(camera).id
     return bundle_frames((m for _, _, m in recording.messages()), window_ms=window_ms, camera=cam)
+
+
+@dataclass
+class RecordingScan:
+    """What a first pass over a recording finds (:func:`scan_recording`)."""
+
+    frames: int
+    left_out: Counter[str]
+
+
+def scan_recording(recording: Recording, *, camera: str | None = None) -> RecordingScan:
+    """Count the frames of one camera (the site's first by default) and the RSS readings the
+    radio pipeline leaves out, by reason (unknown antenna, NaN, out of range: the keys
+    ``rgbw calibrate`` prints, :func:`~rgbw_service.radio.samples.clean_sample`).
+
+    A quick pass (no localization): it also stops at a malformed record (RecordingError)
+    before any long work.
+    """
+    cam = recording.site.camera(camera).id
+    antennas = recording.site.antenna_ids
+    frames, left_out = 0, Counter[str]()
+    for _, _, msg in recording.messages():
+        if isinstance(msg, RssSample):
+            clean_sample(msg, antennas, left_out)
+        elif isinstance(msg, FgFrame) and msg.camera == cam:
+            frames += 1
+    return RecordingScan(frames, left_out)
 
 
 def paired_truth(

@@ -39,17 +39,19 @@ def available() -> dict[str, MethodInfo]:
     return dict(_REGISTRY)
 
 
-def get(name: str) -> MethodInfo:
+def get(name: str, *, flag: str = "--method") -> MethodInfo:
+    """The method ``name``; an unknown name raises InputError naming ``flag``."""
     methods = available()
     if name not in methods:
         known = ", ".join(methods) or "none yet"
-        raise InputError(f"--method: unknown method {name!r} (known: {known})")
+        raise InputError(f"{flag}: unknown method {name!r} (known: {known})")
     return methods[name]
 
 
-def build(name: str, site: Site, model: Path | None) -> Localizer:
-    """Build method ``name`` for ``site``; ``model`` is required when the method needs one."""
-    info = get(name)
+def build(name: str, site: Site, model: Path | None, *, flag: str = "--method") -> Localizer:
+    """Build method ``name`` for ``site``; ``model`` is required when the method needs one.
+    ``flag`` is the command-line flag that named the method (for error messages)."""
+    info = get(name, flag=flag)
     if info.needs_model and model is None:
         raise InputError(f"--model: method {name!r} needs a fitted model (rgbw calibrate)")
     return info.factory(site, model)

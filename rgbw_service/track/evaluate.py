@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
@@ -120,7 +120,16 @@ def noisy_truth(detector: str, *, seed: int = 0) -> NoisyTruthDetector:
         )
     if not values:
         return NoisyTruthDetector(seed=seed)
-    return NoisyTruthDetector(sd=values[0], miss=values[1], seed=seed)
+    sd, miss = values
+    if not (np.isfinite(sd) and sd >= 0):
+        raise InputError(
+            f"--detector {detector}: SD: expected a finite noise sd ≥ 0 in metres, got {parts[0]}"
+        )
+    if not 0 <= miss <= 1:  # also refuses NaN
+        raise InputError(
+            f"--detector {detector}: MISS: expected a miss share in [0, 1], got {parts[1]}"
+        )
+    return NoisyTruthDetector(sd=sd, miss=miss, seed=seed)
 
 
 def detections_path(cache_dir: Path, recording: Recording, detector: str, model: Path) -> Path:
@@ -129,13 +138,19 @@ def detections_path(cache_dir: Path, recording: Recording, detector: str, model:
 
 
 def localize_recording(
-    recording: Recording, *, detector: str, model: Path, cache_dir: Path | None = None
+    recording: Recording,
+    *,
+    detector: str,
+    model: Path,
+    cache_dir: Path | None = None,
+    progress: Callable[[], None] | None = None,
 ) -> dict[int, np.ndarray]:
     """Frame time (UNIX ms) → the localizer's detections, ndarray of shape (k, 2), metres.
 
     With ``cache_dir`` the detections are read from, or written to, one ``.npz`` per
     (recording, detector, model): identity experiments then re-run without the localizer.
-    Delete the file (or the directory) after changing a localizer.
+    Delete the file (or the directory) after changing a localizer. ``progress`` is called once
+    per localized frame.
     """
     from rgbw_service.evaluation.runner import iter_frames
     from rgbw_service.methods import registry
@@ -146,11 +161,12 @@ def localize_recording(
             if int(z["version"]) == CACHE_VERSION:
                 t, off, xy = z["t"], z["offsets"], z["xy"]
                 return {int(t[i]): xy[off[i] : off[i + 1]] for i in range(len(t))}
-    loc = registry.build(detector, recording.site, model)
-    out = {
-        fb.t: np.asarray(loc.localize(fb), dtype=float).reshape(-1, 2)
-        for fb in iter_frames(recording)
-    }
+    loc = registry.build(detector, recording.site, model, flag="--detector")
+    out = {}
+    for fb in iter_frames(recording):
+        out[fb.t] = np.asarray(loc.localize(fb), dtype=float).reshape(-1, 2)
+        if progress is not None:
+            progress()
     ts = sorted(out)
     sizes = [len(out[k]) for k in ts]
     if path is not None and not sum(sizes):
@@ -179,12 +195,14 @@ def run_recording(
     seed: int = 0,
     cache_dir: Path | None = None,
     tracking: TrackerConfig | None = None,
+    progress: Callable[[], None] | None = None,
 ) -> IdentityRun:
     """Run the identity methods on a recording with the given detector and radio model.
 
     ``tracking`` and ``params`` default to :data:`CLEAN_TRACKING` and
     :data:`CLEAN_IDENTITY` for noisy truth, :data:`LOCALIZER_TRACKING` and
-    :data:`LOCALIZER_IDENTITY` for a localizer.
+    :data:`LOCALIZER_IDENTITY` for a localizer. ``progress`` is called once per frame localized
+    (a localizer without cached detections) and once per frame tracked.
     """
     from rgbw_service.radio.model import load_model
     from rgbw_service.radio.pipeline import WPipeline
@@ -196,7 +214,9 @@ def run_recording(
     if is_noisy_truth(detector):
         detect: Any = noisy_truth(detector, seed=seed)
     else:
-        by_t = localize_recording(recording, detector=detector, model=model, cache_dir=cache_dir)
+        by_t = localize_recording(
+            recording, detector=detector, model=model, cache_dir=cache_dir, progress=progress
+        )
 
         def detect(frame: FrameBundle, truth: TruthFrame) -> np.ndarray:
             return by_t[frame.t]
@@ -208,7 +228,15 @@ def run_recording(
         params=params or identity_for(detector),
         tracker=(tracking or tracking_for(detector)).build(),
     )
-    return run_identity(recording_frames(recording), detect, pipe)
+    frames = recording_frames(recording)
+    return run_identity(frames if progress is None else _ticking(frames, progress), detect, pipe)
+
+
+def _ticking(items: Iterator[Any], tick: Callable[[], None]) -> Iterator[Any]:
+    """``items``, calling ``tick`` after each."""
+    for item in items:
+        yield item
+        tick()
 
 
 def accuracy_curve(
