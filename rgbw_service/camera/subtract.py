@@ -54,6 +54,8 @@ class ForegroundExtractor:
         self.learning_rate = learning_rate
         if method not in ("mog2", "knn"):
             raise InputError(f"method: expected 'mog2' or 'knn', got {method!r}")
+        if learning_frames < 0:
+            raise InputError(f"learning_frames: expected 0 or more frames, got {learning_frames}")
         if out_size[0] <= 0 or out_size[1] <= 0:
             raise InputError(f"out_size: expected positive (width, height), got {out_size}")
         self.model_: cv2.BackgroundSubtractor

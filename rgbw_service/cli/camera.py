@@ -1,9 +1,14 @@
-"""``rgbw camera --site SITE --camera ID --source FILE|rtsp://…|INDEX``: the camera agent."""
+"""``rgbw camera --site SITE --camera ID --source FILE|rtsp://…|INDEX``: the camera agent.
+
+When the run ends before a mask was published because every frame went to the background
+learning (a file no longer than ``--learning-frames``), the command says so on stderr.
+"""
 
 from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -13,6 +18,7 @@ import zenoh
 from rgbw_service.camera.agent import CameraAgent
 from rgbw_service.camera.source import open_source
 from rgbw_service.camera.subtract import ForegroundExtractor
+from rgbw_service.errors import InputError
 from rgbw_service.site.model import load_site
 from rgbw_service.transport.presence import Presence
 from rgbw_service.transport.publisher import ZenohPublisher
@@ -39,7 +45,18 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad flag values before anything is opened (InputError naming the flag)."""
+    if args.learning_frames < 0:
+        raise InputError(
+            f"--learning-frames: expected 0 or more frames, got {args.learning_frames}"
+        )
+    if args.max_fps is not None and not args.max_fps > 0:
+        raise InputError(f"--max-fps: expected a positive rate, got {args.max_fps:g}")
+
+
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    check_arguments(args)
     site = load_site(args.site)
     cam = site.camera(args.camera)
     extractor = ForegroundExtractor(
@@ -80,4 +97,12 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         f"camera {cam.id}: captured {counters['captured']}, published {counters['published']}, "
         f"failed {counters['failed']}, reconnects {counters['reconnects']}"
     )
+    if counters["learning"] and not counters["published"]:
+        ended = "stopped" if agent.stop_event.is_set() else "the source ended"
+        print(
+            f"rgbw camera: warning: {ended} after {counters['learning']} frame(s), all used "
+            f"for background learning (--learning-frames {args.learning_frames}): "
+            "no mask was published",
+            file=sys.stderr,
+        )
     return 0

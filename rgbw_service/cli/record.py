@@ -1,4 +1,9 @@
-"""``rgbw record --site SITE -o DIR [--outputs]``: write the live inputs as a recording."""
+"""``rgbw record --site SITE -o DIR [--outputs] [--force]``: write the live inputs as a recording.
+
+An existing non-empty ``-o`` directory is refused unless ``--force``, which replaces a recording
+there (its known files are removed first) but refuses a directory holding anything else
+(:func:`~rgbw_service.serve.record.prepare_output`).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +17,8 @@ from typing import Any
 
 import zenoh
 
-from rgbw_service.serve.record import Recorder
+from rgbw_service.errors import InputError
+from rgbw_service.serve.record import Recorder, prepare_output
 from rgbw_service.site.model import load_site
 from rgbw_service.transport._compat import undeclare
 from rgbw_service.transport.zenoh_config import (
@@ -32,12 +38,27 @@ def register(sub: Any) -> None:
     p.add_argument("--outputs", action="store_true", help="also record occupancy and identity")
     p.add_argument("--seconds", type=float, default=None, help="stop after this long")
     p.add_argument("--reorder-ms", type=int, default=2000, help="reorder buffer, ms")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the recording in an existing -o directory (refused if it holds other files)",
+    )
     add_zenoh_arguments(p)
     p.set_defaults(func=run)
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad flag values before anything is opened (InputError naming the flag)."""
+    if args.seconds is not None and not args.seconds > 0:
+        raise InputError(f"--seconds: expected a positive number of seconds, got {args.seconds:g}")
+    if args.reorder_ms < 0:
+        raise InputError(f"--reorder-ms: expected 0 or more ms, got {args.reorder_ms}")
+
+
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    check_arguments(args)
     site = load_site(args.site)
+    prepare_output(args.output, force=args.force)
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -45,7 +66,10 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     exprs = list(keys.inputs_all(site.site))
     if args.outputs:
         exprs += [keys.occupancy(site.site), f"{keys.ROOT}/{site.site}/identity/*"]
-    rec = Recorder(args.output, site, reorder_ms=args.reorder_ms)
+    try:
+        rec = Recorder(args.output, site, reorder_ms=args.reorder_ms)
+    except OSError as exc:
+        raise InputError(f"-o {args.output}: cannot write the recording: {exc}") from None
     deadline = None if args.seconds is None else time.monotonic() + args.seconds
     with zenoh.open(build_config(settings_from_args(args))) as session:
         subs = [

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import gc
 import logging
+import math
 import os
 import signal
 import socket
@@ -17,13 +18,13 @@ from typing import Any
 
 import zenoh
 
-from rgbw_service.errors import RgbwError
+from rgbw_service.errors import InputError, RgbwError, SiteError
 from rgbw_service.methods import registry
 from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper, warm_up
 from rgbw_service.serve.node import ServeNode
 from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.serve.service import DEFAULT_IDENTITY_TTL_MS, Service
-from rgbw_service.site.model import load_site
+from rgbw_service.site.model import Site, load_site
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
 from rgbw_service.stream.fuser import DEFAULT_WAIT_MS
 from rgbw_service.transport.publisher import ZenohPublisher
@@ -100,9 +101,29 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def build_service(args: argparse.Namespace, publisher: Any) -> Service:
+def check_arguments(args: argparse.Namespace) -> Site:
+    """Refuse bad flag values before a session is opened (InputError naming the flag); return
+    the site."""
+    if args.window_ms <= 0:
+        raise InputError(f"--window-ms: expected a positive number of ms, got {args.window_ms}")
+    if args.wait_ms < 0:
+        raise InputError(f"--wait-ms: expected 0 or more ms, got {args.wait_ms}")
+    ttl = args.identity_ttl_s
+    if not (math.isfinite(ttl) and round(1000 * ttl) > 0):
+        raise InputError(
+            f"--identity-ttl-s: expected a positive time, got {args.identity_ttl_s:g} s"
+        )
     site = load_site(args.site)
+    try:
+        site.camera(args.camera)
+    except SiteError as exc:
+        raise InputError(f"--camera: {exc}") from None
     registry.get(args.method)  # an unknown method is refused before anything starts
+    return site
+
+
+def build_service(args: argparse.Namespace, publisher: Any) -> Service:
+    site = check_arguments(args)
     identity = None if args.identity == "none" else args.identity
     engine = build_engine(site, method=args.method, model=args.model, identity=identity)
     if getattr(args, "warm_up", True):
@@ -132,6 +153,7 @@ def build_service(args: argparse.Namespace, publisher: Any) -> Service:
 
 
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    check_arguments(args)
     conf = build_config(settings_from_args(args))
     ident = args.ident or f"{socket.gethostname().split('.')[0]}-{os.getpid()}"
     stop = stop or threading.Event()
@@ -164,12 +186,17 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``rgbw-serve`` console script."""
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of the ``rgbw-serve`` console script (its usage is in ``docs/serve.md``)."""
     p = argparse.ArgumentParser(prog="rgbw-serve", description="The rgbw live service on Zenoh.")
     add_arguments(p)
     p.add_argument("-v", "--verbose", action="count", default=0)
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rgbw-serve`` console script."""
+    args = build_parser().parse_args(argv)
     logging.basicConfig(
         level=logging.WARNING - 10 * min(args.verbose, 2),
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",

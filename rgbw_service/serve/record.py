@@ -5,6 +5,9 @@ keeps a reorder buffer of ``reorder_ms`` (by capture time) and writes records in
 copying the wire bytes verbatim (so replay → record gives back the same stream). A message older
 than what was already written is counted as ``late`` and logged, never written out of order; a
 payload without an integer ``t`` is counted as ``invalid``.
+
+:func:`prepare_output` guards the recording directory: an existing non-empty directory is
+refused unless ``force``, and ``force`` replaces only a recording, never other files.
 """
 
 from __future__ import annotations
@@ -14,12 +17,53 @@ import logging
 from collections import Counter
 from pathlib import Path
 
-from rgbw_service.errors import PayloadError
-from rgbw_service.recording.writer import RecordingWriter
+from rgbw_service.errors import InputError, PayloadError
+from rgbw_service.recording.writer import SITE, STREAM, TRUTH, RecordingWriter
 from rgbw_service.site.model import Site
 from rgbw_service.wire.codec import unpack
 
 log = logging.getLogger(__name__)
+
+RECORDING_FILES = (SITE, STREAM, TRUTH, "meta.json")
+"""The files of a recording (``docs/recording.md``; ``meta.json`` is the simulator's): what
+``force`` removes from an existing output directory."""
+
+
+def prepare_output(directory: str | Path, *, force: bool = False, flag: str = "-o") -> Path:
+    """Check that ``directory`` can take a new recording, before anything is recorded.
+
+    A path that does not exist or an empty directory is fine. A file is refused. A non-empty
+    directory is refused unless ``force``; with ``force`` it must hold only the files of a
+    recording (:data:`RECORDING_FILES`), which are removed, so that nothing of the old recording
+    (its ``truth.csv``, the simulator's ``meta.json``) survives next to the new stream. A
+    directory holding anything else is refused even with ``force``: those files are not ours to
+    delete. Problems raise :class:`InputError` naming ``flag``.
+    """
+    out = Path(directory)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{flag} {out}: exists and is not a directory (expected a directory)")
+    if not out.is_dir():
+        return out
+    entries = sorted(out.iterdir())
+    if not entries:
+        return out
+    if not force:
+        raise InputError(
+            f"{flag} {out}: the directory exists and is not empty; pass --force to replace "
+            "the recording in it"
+        )
+    foreign = [e.name for e in entries if e.name not in RECORDING_FILES or not e.is_file()]
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (
+            f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
+        )
+        raise InputError(
+            f"{flag} {out}: holds files that are not part of a recording ({shown}); "
+            "--force replaces only a recording's files: choose another directory or remove them"
+        )
+    for e in entries:
+        e.unlink()
+    return out
 
 
 class Recorder:
@@ -27,7 +71,7 @@ class Recorder:
 
     def __init__(self, directory: str | Path, site: Site, *, reorder_ms: int = 2000) -> None:
         if reorder_ms < 0:
-            raise ValueError(f"reorder_ms: expected 0 or more, got {reorder_ms}")
+            raise InputError(f"reorder_ms: expected 0 or more ms, got {reorder_ms}")
         self.writer = RecordingWriter(directory, site, truth=False)
         self.reorder_ms = reorder_ms
         self.counters: Counter[str] = Counter()

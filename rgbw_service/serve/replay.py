@@ -6,6 +6,11 @@ recorded. With ``offset_ms`` every ``t`` is shifted by that much (:func:`retime_
 first record "now", so that latency measurements make sense); with ``loop`` pass n shifts
 times by n × the recording's span (plus one frame period), so that a live fuser sees time
 moving forward.
+
+Only the inputs are published by default: the outputs of rgbw-serve that ``rgbw record
+--outputs`` wrote (``keys.is_output``) are skipped and counted (``skipped_outputs``), so that a
+replay next to a running daemon does not put someone's old occupancy and identities onto the
+live output keys; ``outputs=True`` publishes them too.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from typing import Any
 from rgbw_service.errors import InputError
 from rgbw_service.recording.reader import Recording
 from rgbw_service.transport.publisher import Publisher
+from rgbw_service.wire import keys
 from rgbw_service.wire.codec import pack
 
 
@@ -26,6 +32,7 @@ class ReplayStats:
     published: int = 0
     passes: int = 0
     late_ms_max: float = 0.0  # the worst lag behind the schedule
+    skipped_outputs: int = 0  # recorded outputs left out (``outputs=False``), over all passes
 
 
 def _records(rec: Recording) -> Iterator[tuple[str, int, dict[str, Any]]]:
@@ -36,15 +43,23 @@ def _records(rec: Recording) -> Iterator[tuple[str, int, dict[str, Any]]]:
         yield key, t, payload
 
 
-def first_time(rec: Recording) -> int | None:
-    """Capture time of the recording's first record (None when it is empty)."""
-    first = next(_records(rec), None)
+def first_record(rec: Recording, *, outputs: bool = False) -> tuple[str, int] | None:
+    """Key and capture time of the first record :func:`replay` publishes (None: nothing)."""
+    for key, t, _ in _records(rec):
+        if outputs or not keys.is_output(key):
+            return key, t
+    return None
+
+
+def first_time(rec: Recording, *, outputs: bool = False) -> int | None:
+    """Capture time of the first record :func:`replay` publishes (None when there is none)."""
+    first = first_record(rec, outputs=outputs)
     return None if first is None else first[1]
 
 
-def retime_offset(rec: Recording) -> int:
-    """The offset that makes the recording's first record happen now (UNIX ms)."""
-    t0 = first_time(rec)
+def retime_offset(rec: Recording, *, outputs: bool = False) -> int:
+    """The offset that makes the first record :func:`replay` publishes happen now (UNIX ms)."""
+    t0 = first_time(rec, outputs=outputs)
     return 0 if t0 is None else time.time_ns() // 1_000_000 - t0
 
 
@@ -55,6 +70,7 @@ def replay(
     speed: float = 1.0,
     loop: bool = False,
     offset_ms: int = 0,
+    outputs: bool = False,
     max_passes: int | None = None,
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
@@ -62,13 +78,15 @@ def replay(
 ) -> ReplayStats:
     """Publish ``rec`` through ``publisher``; see the module docstring.
 
-    ``speed`` ≤ 0 is refused; ``float("inf")`` publishes as fast as possible.
+    ``speed`` ≤ 0 is refused; ``float("inf")`` publishes as fast as possible. Recorded outputs
+    are published only with ``outputs`` (else counted in ``skipped_outputs``).
     """
     if not speed > 0:
         raise InputError(f"--speed: expected a positive factor, got {speed}")
     stats = ReplayStats()
-    first = next(_records(rec), None)
-    if first is None:
+    first = first_record(rec, outputs=outputs)
+    if first is None:  # nothing to publish: say how many outputs were left out
+        stats.skipped_outputs = sum(not outputs and keys.is_output(k) for k, _, _ in _records(rec))
         return stats
     t0 = first[1]
     span = 0
@@ -77,6 +95,9 @@ def replay(
         start = clock()
         last_t = t0
         for key, t, payload in _records(rec):
+            if not outputs and keys.is_output(key):
+                stats.skipped_outputs += 1
+                continue
             due = start + (t - t0) / 1000.0 / speed
             wait = due - clock()
             if wait > 0 and speed != float("inf"):

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rgbw_service.errors import InputError
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
 from rgbw_service.stream.recent import RecentKeys
 from rgbw_service.wire.codec import FgFrame, Message, RssSample
@@ -77,11 +78,11 @@ class Fuser:
         min_history: int = 50,
     ) -> None:
         if window_ms <= 0:
-            raise ValueError(f"window_ms: expected a positive number of ms, got {window_ms}")
+            raise InputError(f"window_ms: expected a positive number of ms, got {window_ms}")
         if wait_ms < 0:
-            raise ValueError(f"wait_ms: expected 0 or more ms, got {wait_ms}")
+            raise InputError(f"wait_ms: expected 0 or more ms, got {wait_ms}")
         if not 0.5 <= delay_quantile <= 1.0:
-            raise ValueError(f"delay_quantile: expected a value in [0.5, 1], got {delay_quantile}")
+            raise InputError(f"delay_quantile: expected a value in [0.5, 1], got {delay_quantile}")
         self.window_ms = window_ms
         self.wait_ms = wait_ms
         self.camera = camera
