@@ -139,6 +139,7 @@ def test_recorder_and_fuser_raise_input_errors() -> None:
         (["--wait-ms", "-1"], "--wait-ms: expected 0 or more ms, got -1"),
         (["--identity-ttl-s", "nan"], "--identity-ttl-s: expected a positive time, got nan s"),
         (["--camera", "nope"], "--camera: site 'lab' has no camera 'nope'"),
+        (["--state-dir", "st"], "--state-dir: only with self-calibration, which needs --model"),
     ],
 )
 def test_serve_refuses_bad_values_before_a_session(

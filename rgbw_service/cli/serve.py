@@ -113,6 +113,13 @@ def check_arguments(args: argparse.Namespace) -> Site:
         raise InputError(
             f"--identity-ttl-s: expected a positive time, got {args.identity_ttl_s:g} s"
         )
+    if args.state_dir is not None and not (
+        args.self_calibration and args.model is not None and args.identity != "none"
+    ):
+        raise InputError(
+            "--state-dir: only with self-calibration, which needs --model and an --identity "
+            "other than none, and is off with --no-self-calibration"
+        )
     site = load_site(args.site)
     try:
         site.camera(args.camera)
