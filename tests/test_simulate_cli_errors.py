@@ -81,3 +81,18 @@ def test_video_flags_without_video_and_too_large_a_scale(
 def test_people_limit_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     err = _fails(["--people", "61", "-o", str(tmp_path / "rec")], capsys)
     assert "--people: input should be less than or equal to 60 (got 61)" in err
+
+
+def test_crowd_flags_are_refused_with_calibration(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "walk"
+    argv = ["--calibration", "--people", "3", "--w-fraction", "0.5", "-o", str(out)]
+    err = _fails(argv, capsys)
+    assert "--people, --w-fraction: not with --calibration" in err
+    assert not out.exists()
+    # without them the walk is simulated, and a scene still defaults to 10 people
+    assert main(["simulate", "--calibration", "--seconds", "0.2", "-o", str(out)]) == 0
+    assert main(["simulate", "--seconds", "0.2", "-o", str(tmp_path / "scene")]) == 0
+    meta = json.loads((tmp_path / "scene" / "meta.json").read_text())
+    assert meta["config"]["people"] == 10

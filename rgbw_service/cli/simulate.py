@@ -30,10 +30,16 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
     p.add_argument(
-        "--people", type=int, default=10, help="people in the scene, 1 to 60 (default 10)"
+        "--people",
+        type=int,
+        default=None,
+        help="people in the scene, 1 to 60 (default 10; not with --calibration)",
     )
     p.add_argument(
-        "--w-fraction", type=float, default=1.0, help="share of people with a phone (default 1)"
+        "--w-fraction",
+        type=float,
+        default=None,
+        help="share of people with a phone (default 1; not with --calibration)",
     )
     p.add_argument(
         "--antennas",
@@ -156,13 +162,21 @@ def check_paths(args: argparse.Namespace, site: Site | None) -> None:
 def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimConfig:
     """The :class:`SimConfig` of parsed arguments (with ``site``: its antenna count); bad
     values raise InputError."""
+    if args.calibration:  # the walk is one person with a phone: the crowd's flags mean nothing
+        crowd = (("--people", args.people), ("--w-fraction", args.w_fraction))
+        given = [flag for flag, value in crowd if value is not None]
+        if given:
+            raise InputError(
+                f"{', '.join(given)}: not with --calibration (the calibration walk is one "
+                "person with a phone)"
+            )
     antennas = args.antennas
     if antennas is None:
         antennas = len(site.antennas) if site is not None else 4
     fields = {
         "preset": args.preset,
-        "people": args.people,
-        "w_fraction": args.w_fraction,
+        "people": 10 if args.people is None else args.people,
+        "w_fraction": 1.0 if args.w_fraction is None else args.w_fraction,
         "antennas": antennas,
         "seconds": args.seconds,
         "fps": args.fps,
