@@ -39,6 +39,20 @@ from rgbw_service.wire.codec import FgFrame, PersonOut, RssSample
 DEFAULT_IDENTITY_TTL_MS = 3_600_000
 """How long the identity state keeps a device after its last update (1 h)."""
 
+INVALID_FIELDS = frozenset(
+    {"key", "site", "camera", "device", "t", "width", "height", "mask", "rss", "payload"}
+)
+"""The fields of ``invalid:<field>`` counters (docs/protocol.md): fixed, never from payloads."""
+
+
+def invalid_field(exc: PayloadError) -> str:
+    """The field at fault named by a :class:`PayloadError` (its message starts ``field: ``;
+    ``rss.A1`` and ``width, height`` name ``rss`` and ``width``), one of :data:`INVALID_FIELDS`:
+    ``payload`` for any other message, so that a sender cannot create counters."""
+    head = str(exc).split(":", 1)[0].split(".", 1)[0].split(",", 1)[0].strip()
+    return head if head in INVALID_FIELDS else "payload"
+
+
 log = logging.getLogger(__name__)
 
 
@@ -66,8 +80,10 @@ class Service:
     clock_ms : wall clock in UNIX ms (injectable for tests)
     on_output : called by the compute thread after each published frame (tests, demo view)
     selfcal : live self-calibration fed with every processed frame (None: off)
-    identity_ttl_ms : the identity state (``state/identity/<device>``) keeps a device this long
-        after its last update, ms (bounded when phones change their addresses)
+    identity_ttl_ms : the identity state (``state/identity/<device>``) answers for a device this
+        long after its last update, ms, by ``clock_ms`` at the query against the update's
+        ``published`` time; older entries are also removed (every 10 s of frame time) so that
+        memory stays bounded when phones change their addresses
     """
 
     def __init__(
@@ -108,7 +124,8 @@ class Service:
         self._engine_ms: deque[float] = deque(maxlen=2000)  # wall time per frame
         self._engine_cpu_ms: deque[float] = deque(maxlen=2000)  # the compute thread's CPU
         self._state_occupancy: bytes | None = None
-        self._state_identity: dict[str, tuple[int, bytes]] = {}  # device → (t, payload)
+        # device → (frame t, published: clock_ms at the update, payload)
+        self._state_identity: dict[str, tuple[int, int, bytes]] = {}
         self.identity_ttl_ms = int(identity_ttl_ms)
         self._swept = 0
         self._threads: list[threading.Thread] = []
@@ -129,11 +146,13 @@ class Service:
         try:
             parsed = keys.parse_input(key)
             if parsed.site != self.site.site:
-                raise PayloadError(f"site {parsed.site!r} is not {self.site.site!r}")
+                raise PayloadError(f"site: expected {self.site.site!r}, got {parsed.site!r}")
             msg = codec.decode(parsed.kind, payload)
             if isinstance(msg, FgFrame):
                 if msg.camera != parsed.name:
-                    raise PayloadError(f"camera {msg.camera!r} differs from the key's")
+                    raise PayloadError(
+                        f"camera: expected the key's {parsed.name!r}, got {msg.camera!r}"
+                    )
                 if msg.camera == self.camera.id and msg.mask.shape != (
                     self.camera.height,
                     self.camera.width,
@@ -143,10 +162,12 @@ class Service:
                         f"{msg.camera!r}, got {msg.width}×{msg.height}"
                     )
             elif msg.device != parsed.name:
-                raise PayloadError(f"device {msg.device!r} differs from the key's")
+                raise PayloadError(
+                    f"device: expected the key's {parsed.name!r}, got {msg.device!r}"
+                )
         except PayloadError as exc:
             self._inc("invalid", 1)
-            self._inc(f"invalid:{str(exc).split(':')[0]}", 1)
+            self._inc(f"invalid:{invalid_field(exc)}", 1)
             if self.counters["invalid"] <= 20 or self.counters["invalid"] % 1000 == 0:
                 log.warning(
                     "invalid message on %s (%d so far): %s", key, self.counters["invalid"], exc
@@ -159,7 +180,7 @@ class Service:
                 self._inc(f"rejected_reading:{codec.reading_reason_code(reason)}", 1)
             if clean is None:
                 self._inc("invalid", 1)
-                self._inc("invalid:no usable reading", 1)
+                self._inc("invalid:rss", 1)  # no usable reading (each counted above)
                 return None
             self._inc("rss_received", 1)
             return clean
@@ -231,12 +252,12 @@ class Service:
                 ident[p.device] = data
         with self._lock:
             self._state_occupancy = occ
-            self._state_identity.update((d, (frame.t, data)) for d, data in ident.items())
+            self._state_identity.update((d, (frame.t, now, data)) for d, data in ident.items())
             self._latency_ms.append(now - frame.t)
             if frame.t - self._swept >= 10_000:
                 self._swept = frame.t
                 horizon = frame.t - self.identity_ttl_ms
-                old = [d for d, (t, _) in self._state_identity.items() if t < horizon]
+                old = [d for d, (t, _, _) in self._state_identity.items() if t < horizon]
                 for d in old:
                     del self._state_identity[d]
         self._inc("frames_published", 1)
@@ -250,12 +271,15 @@ class Service:
             return self._state_occupancy
 
     def state_identity(self, device: str = "*") -> list[tuple[str, bytes]]:
+        """The last identity payload of ``device`` (``*``: of every device), for the devices
+        updated within ``identity_ttl_ms`` of now (``clock_ms``), also when frames stopped."""
+        horizon = self.clock_ms() - self.identity_ttl_ms
         with self._lock:
             items = list(self._state_identity.items())
         return [
             (keys.state_identity(self.site.site, d), data)
-            for d, (_, data) in items
-            if device == "*" or d == device
+            for d, (_, published, data) in items
+            if published >= horizon and (device == "*" or d == device)
         ]
 
     def snapshot(self) -> dict[str, Any]:
@@ -307,7 +331,7 @@ class Service:
                 self.ingest_step(timeout=timeout)
                 if time.monotonic() - last_log > 30:
                     last_log = time.monotonic()
-                    log.info("counters: %s", self.snapshot()["counters"])
+                    log.info("counters: %s", self.snapshot()["counters"])  # shown with -v
 
         def compute() -> None:
             while not self._stop.is_set():

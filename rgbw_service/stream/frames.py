@@ -3,6 +3,12 @@
 This is the core the live fuser shares (the live one adds waiting for late samples). A frame
 captured at ``t`` is bundled with every RSS sample whose capture time lies in the window
 ``(t − window_ms, t]``: causal, so that offline results equal what a live service can know.
+
+A window holds one sample per (device, t), with one reading per antenna: samples of the same
+device and capture time (one advertisement heard by several gateways, each publishing its own
+reading) are merged into one, and a reading — a (device, t, antenna) — seen again (a retried
+publish) is left out, its first value kept; as the live :class:`~rgbw_service.stream.fuser.Fuser`
+does.
 """
 
 from __future__ import annotations
@@ -53,7 +59,8 @@ def bundle_frames(
 
     Parameters
     ----------
-    messages : FgFrame and RssSample objects in non-decreasing capture time
+    messages : FgFrame and RssSample objects in non-decreasing capture time (samples of one
+        device and time are merged, repeated readings left out; see the module docstring)
     window_ms : length of the RSS window before each frame, ms (> 0)
     camera : only frames of this camera (None: frames of every camera)
     """
@@ -63,6 +70,14 @@ def bundle_frames(
     # A frame is held until a message later than it arrives (or the stream ends), so that
     # samples stamped with exactly the frame's time are in its window whatever their order.
     held: deque[FgFrame] = deque()
+    # The samples of the latest capture time, one per device, merged until a message of
+    # another time arrives (input is in time order, so no sample of that time comes after).
+    group: dict[str, dict[str, float]] = {}
+    group_t = 0
+
+    def commit() -> None:
+        recent.extend(RssSample(t=group_t, device=d, rss=r) for d, r in group.items())
+        group.clear()
 
     def flush(upto: float) -> Iterator[FrameBundle]:
         while held and held[0].t < upto:
@@ -75,9 +90,15 @@ def bundle_frames(
             )
 
     for msg in messages:
+        if group and msg.t != group_t:
+            commit()
         yield from flush(msg.t)
         if isinstance(msg, RssSample):
-            recent.append(msg)
+            group_t = msg.t
+            readings = group.setdefault(msg.device, {})
+            for a, v in msg.rss.items():
+                readings.setdefault(a, v)
         elif isinstance(msg, FgFrame) and (camera is None or msg.camera == camera):
             held.append(msg)
+    commit()
     yield from flush(float("inf"))

@@ -5,9 +5,16 @@ for ``wait_ms`` of arrival time so that RSS samples of its window ``(t − windo
 are still in flight can join it, then releases it. Nothing is dropped silently; every message
 that is not used as it should be is counted by reason:
 
-- ``duplicate_rss`` / ``duplicate_frames``: the same (device, t) or (camera, t) seen again
-  among the last 50 000 messages (:class:`~rgbw_service.stream.recent.RecentKeys`: fixed
-  memory); dropped.
+- ``duplicate_rss`` / ``duplicate_frames``: an RSS sample all of whose readings — a reading
+  is a (device, t, antenna) — or a frame whose (camera, t) were seen among the last 50 000
+  readings and frames (:class:`~rgbw_service.stream.recent.RecentKeys`: fixed memory), e.g. a
+  retried publish; dropped. ``duplicate_readings``: the readings seen before of a sample that
+  brings new ones too; those left out, the new ones kept.
+- ``merged_rss``: a sample of a (device, t) already held, with other antennas (the gateway
+  case: one advertisement heard by several gateways, each publishing its own reading); its
+  readings are added to the held sample, so that a window holds one sample per (device, t)
+  with one reading per antenna, as :func:`~rgbw_service.stream.frames.bundle_frames` does.
+  Counted in ``rss`` too.
 - ``late_rss``: a sample that would have belonged to the window of a frame already released;
   it is kept for the frames still to come, and counted.
 - ``late_frames``: a frame older than one already released (the worker is always given the
@@ -98,13 +105,13 @@ class Fuser:
         self._seq = 0
         self._held: list[_Held] = []  # sorted by frame t
         self._released_t: dict[str, int] = {}  # camera → t of the newest released frame
-        # the last _DEDUP_MEMORY (kind, name, t) keys, in memory allocated here once (a dict
+        # the last _DEDUP_MEMORY frame and reading keys, in memory allocated here once (a dict
         # used as a FIFO would rebuild its table every few minutes, see .recent)
         self._seen = RecentKeys(_DEDUP_MEMORY)
 
     # -- input ----------------------------------------------------------------------------------
-    def _duplicate(self, kind: str, name: str, t: int) -> bool:
-        return not self._seen.add((kind, name, t))
+    def _duplicate(self, *key: str | int) -> bool:
+        return not self._seen.add(key)
 
     def push(self, msg: Message, arrival_ms: int) -> list[FrameBundle]:
         """Add a message that arrived at ``arrival_ms``; return the frames now ready."""
@@ -118,19 +125,43 @@ class Fuser:
         return self.poll(arrival_ms)
 
     def _push_rss(self, s: RssSample) -> None:
-        if self._duplicate("rss", s.device, s.t):
-            self.counters["duplicate_rss"] += 1
-            return
+        # One key per reading (the time last: see .recent on why keys of one name never collide)
+        new = {a: v for a, v in s.rss.items() if not self._duplicate("rss", s.device, a, s.t)}
         floor = self._floor()
-        if floor is not None and s.t <= floor:
+        if new and floor is not None and s.t <= floor:
             self.counters["expired_rss"] += 1
             return
+        held = self._held_sample(s.device, s.t)
+        if held is not None:  # readings still held whose keys the filter has forgotten
+            new = {a: v for a, v in new.items() if a not in self._rss[held][2].rss}
+        if not new:
+            self.counters["duplicate_rss"] += 1
+            return
+        if len(new) < len(s.rss):
+            self.counters["duplicate_readings"] += len(s.rss) - len(new)
         if any(s.t <= t for t in self._released_t.values()):
             # Frames after it were already released without it; later frames still get it.
             self.counters["late_rss"] += 1
         self.counters["rss"] += 1
+        if held is not None:
+            # A new sample object: bundles already released keep the one they were given.
+            t, seq, old = self._rss[held]
+            self._rss[held] = (t, seq, RssSample(t=t, device=old.device, rss={**old.rss, **new}))
+            self.counters["merged_rss"] += 1
+            return
+        if len(new) < len(s.rss):
+            s = RssSample(t=s.t, device=s.device, rss=new)
         self._seq += 1
         bisect.insort(self._rss, (s.t, self._seq, s), key=lambda e: (e[0], e[1]))
+
+    def _held_sample(self, device: str, t: int) -> int | None:
+        """The index in the buffer of the sample of ``device`` at ``t`` (None: none is held)."""
+        i = bisect.bisect_left(self._rss, t, key=lambda e: e[0])
+        while i < len(self._rss) and self._rss[i][0] == t:
+            if self._rss[i][2].device == device:
+                return i
+            i += 1
+        return None
 
     def _note_delay(self, delay_ms: int) -> None:
         self._delays.append(max(int(delay_ms), 0))

@@ -14,10 +14,11 @@ one arrives at capacity), and finds them through an open-addressing index into t
 constructor and never resized, and no key object is retained.
 
 Two keys are taken as the same when their hashes are equal. For the fuser's keys
-``(kind, name, t)``, two times of one name do not collide (for a fixed prefix, CPython's tuple
-hash is one-to-one in a last item that is an int below 2⁶¹); keys of two different names
-collide with probability 2⁻⁶⁴ (string hashes are randomised per process), so about one message
-in 10¹⁴ would be counted as a duplicate of another at capacity 50 000.
+``("fg", camera, t)`` and ``("rss", device, antenna, t)`` (one per reading), two times of one
+name do not collide (for a fixed prefix, CPython's tuple hash is one-to-one in a last item that
+is an int below 2⁶¹); keys of two different prefixes collide with probability 2⁻⁶⁴ (string
+hashes are randomised per process), so about one message in 10¹⁴ would be counted as a
+duplicate of another at capacity 50 000.
 """
 
 from __future__ import annotations
