@@ -9,6 +9,9 @@ Checks, in this order, each refusing the request as a whole with ``{"errors": [{
 (404), the path ids (422, or 404 for an unknown gateway antenna), ``Content-Type`` (415), body
 size (413), JSON (400), the envelope (422), batch size (413), the source's rate (429). Then
 each sample is checked on its own (:mod:`phone_bridge.ingest`) and the good ones are published.
+Every response, of any route, is counted (``requests``, and ``refused_requests`` by status from
+400 up); an unexpected exception is logged with its traceback and answered 500 in the same
+shape (``field`` ``server``, reason ``internal error``).
 
 Publishing runs in a worker thread (the Zenoh publisher may wait under congestion rather than
 drop); the answer is sent once every accepted sample has been handed to the publisher. The
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import time
 from typing import Any
 
@@ -30,6 +34,7 @@ from pydantic import BaseModel, ValidationError
 from pydantic.json_schema import models_json_schema
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from phone_bridge._version import __version__
 from phone_bridge.clock import Clock, SystemClock
@@ -45,6 +50,8 @@ from rgbw_service.wire.keys import check_chunk
 
 API_VERSION = "1.0.0"
 _REALM = 'Bearer realm="phone-bridge"'
+
+log = logging.getLogger(__name__)
 
 
 class RefusalError(Exception):
@@ -65,6 +72,41 @@ def _error(
 ) -> JSONResponse:
     body = {"errors": [{"field": field, "reason": reason}]}
     return JSONResponse(body, status_code=status, headers=headers)
+
+
+class _Accounting:
+    """ASGI middleware: counts every HTTP response, answers an unexpected exception with 500.
+
+    It sits inside Starlette's ``ServerErrorMiddleware``, so no exception reaches that one's
+    plain-text 500; the traceback is logged here instead.
+    """
+
+    def __init__(self, app: ASGIApp, counters: Counters) -> None:
+        self.app = app
+        self.counters = counters
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        status: int | None = None
+
+        async def send_status(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = int(message["status"])
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_status)
+        except Exception:
+            log.exception("internal error answering %s %s", scope["method"], scope["path"])
+            if status is None:  # else the answer has begun: it can only be cut short
+                status = 500
+                await _error(500, "server", "internal error")(scope, receive, send)
+        finally:
+            if status is not None:  # None: cancelled (the client went away), nothing answered
+                self.counters.add_response(status)
 
 
 def _envelope_refusal(exc: ValidationError) -> RefusalError:
@@ -199,10 +241,21 @@ class Bridge:
             if size > limit:
                 raise RefusalError(413, "body", f"body is more than {limit} bytes; at most {limit}")
             chunks.append(chunk)
+        raw = b"".join(chunks)
         try:
-            return json.loads(b"".join(chunks))
-        except ValueError as exc:  # JSONDecodeError and UnicodeDecodeError
+            # strictly UTF-8 (json.loads of bytes would also take UTF-16 and UTF-32); a UTF-8
+            # byte order mark is ignored, as RFC 8259 allows
+            text = raw.decode("utf-8-sig")
+        except UnicodeDecodeError as exc:
+            raise RefusalError(
+                400, "body", f"not JSON: not UTF-8 ({exc.reason} at byte {exc.start})"
+            ) from None
+        try:
+            return json.loads(text)
+        except ValueError as exc:  # JSONDecodeError
             raise RefusalError(400, "body", f"not JSON: {exc}") from None
+        except RecursionError:
+            raise RefusalError(400, "body", "not JSON: nested too deeply to read") from None
 
     def check_batch_size(self, n: int, what: str) -> None:
         if n > self.settings.max_samples:
@@ -213,7 +266,7 @@ class Bridge:
     async def publish(self, outcome: Outcome) -> JSONResponse:
         if outcome.messages:
             await run_in_threadpool(self._put_all, outcome.messages)
-        self.counters.add(accepted=len(outcome.messages), rejected=len(outcome.rejected))
+        self.counters.add_samples(accepted=len(outcome.messages), rejected=len(outcome.rejected))
         body = Accepted(accepted=len(outcome.messages), rejected=outcome.rejected)
         return JSONResponse(body.model_dump(mode="json"), status_code=202)
 
@@ -291,7 +344,18 @@ def _body_doc(model: type[BaseModel]) -> dict[str, Any]:
 
 
 def _error_doc(*codes: int) -> dict[int | str, dict[str, Any]]:
-    return {c: {"model": ErrorBody, "description": "refused as a whole"} for c in codes}
+    doc: dict[int | str, dict[str, Any]] = {
+        c: {"model": ErrorBody, "description": "refused as a whole"} for c in codes
+    }
+    return {**doc, **_INTERNAL_DOC}
+
+
+_INTERNAL_DOC: dict[int | str, dict[str, Any]] = {
+    500: {
+        "model": ErrorBody,
+        "description": "an unexpected error of the bridge (field 'server', 'internal error')",
+    }
+}
 
 
 def create_app(
@@ -323,13 +387,16 @@ def create_app(
     app = FastAPI(
         title="rgbw phone bridge",
         version=API_VERSION,
-        description="HTTP ingest of phones' RSS samples for rgbw; see docs/phone_bridge.md.",
+        description=(
+            "HTTP ingest of phones' RSS samples for rgbw; see docs/phone_bridge.md. Unknown "
+            "paths answer 404 and other methods 405, in the ErrorBody shape (field 'path')."
+        ),
     )
     app.state.bridge = bridge
+    app.add_middleware(_Accounting, counters=bridge.counters)
 
     @app.exception_handler(RefusalError)
     async def _refusal(request: Request, exc: RefusalError) -> JSONResponse:
-        bridge.counters.add(refused=exc.status)
         return _error(exc.status, exc.field, exc.reason, exc.headers)
 
     @app.exception_handler(StarletteHTTPException)
@@ -367,7 +434,12 @@ def create_app(
     async def post_gateway(request: Request, site: str, antenna: str) -> JSONResponse:
         return await bridge.gateway(request, site, antenna)
 
-    @app.get("/v1/health", response_model=Health, summary="Liveness of the bridge")
+    @app.get(
+        "/v1/health",
+        response_model=Health,
+        responses=_INTERNAL_DOC,
+        summary="Liveness of the bridge",
+    )
     async def health() -> Health:
         return bridge.health()
 

@@ -101,13 +101,18 @@ class Counters:
     refused: dict[int, int] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
-    def add(self, *, accepted: int = 0, rejected: int = 0, refused: int | None = None) -> None:
+    def add_samples(self, *, accepted: int, rejected: int) -> None:
+        """Count the published samples and the rejected items of one batch."""
         with self._lock:
-            self.requests += 1
             self.accepted += accepted
             self.rejected += rejected
-            if refused is not None:
-                self.refused[refused] = self.refused.get(refused, 0) + 1
+
+    def add_response(self, status: int) -> None:
+        """Count one HTTP response (any route); a status of 400 or more is a refusal."""
+        with self._lock:
+            self.requests += 1
+            if status >= 400:
+                self.refused[status] = self.refused.get(status, 0) + 1
 
     def snapshot(self) -> dict[str, Any]:
         with self._lock:

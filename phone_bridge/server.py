@@ -1,8 +1,9 @@
 """Run the bridge: a Zenoh session, the presence of role ``bridge``, and uvicorn.
 
 ``main(config)`` in the shape of zenoh-python's examples: everything lives inside
-``with zenoh.open(conf) as session:`` and is closed on the way out (Ctrl-C or SIGTERM stop
-uvicorn, which returns here).
+``with open_session(conf) as session:`` (``zenoh.open``, with a session that cannot open
+reported as a :class:`~rgbw_service.transport.TransportError`) and is closed on the way out
+(Ctrl-C or SIGTERM stop uvicorn, which returns here).
 """
 
 from __future__ import annotations
@@ -14,14 +15,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import uvicorn
-import zenoh
 
 from phone_bridge.app import create_app
 from phone_bridge.settings import BridgeSettings
 from phone_bridge.tokens import TokenStore
 from rgbw_service.errors import InputError
 from rgbw_service.site import Site
-from rgbw_service.transport import Presence, ZenohPublisher, ZenohSettings, build_config
+from rgbw_service.transport import (
+    Presence,
+    ZenohPublisher,
+    ZenohSettings,
+    build_config,
+    open_session,
+)
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +71,7 @@ def serve(
 ) -> int:
     """Serve until interrupted; returns the exit code."""
     conf = build_config(zenoh_settings)
-    with zenoh.open(conf) as session, ZenohPublisher(session) as publisher:
+    with open_session(conf) as session, ZenohPublisher(session) as publisher:
         app = create_app(site=site, tokens=tokens, publisher=publisher, settings=settings)
         snapshot = app.state.bridge.status_snapshot
         with Presence(
