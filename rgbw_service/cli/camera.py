@@ -13,8 +13,6 @@ import threading
 from pathlib import Path
 from typing import Any
 
-import zenoh
-
 from rgbw_service.camera.agent import CameraAgent
 from rgbw_service.camera.source import open_source
 from rgbw_service.camera.subtract import ForegroundExtractor
@@ -25,6 +23,7 @@ from rgbw_service.transport.publisher import ZenohPublisher
 from rgbw_service.transport.zenoh_config import (
     add_zenoh_arguments,
     build_config,
+    open_session,
     settings_from_args,
 )
 
@@ -62,7 +61,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     extractor = ForegroundExtractor(
         out_size=(cam.width, cam.height), method=args.method, learning_frames=args.learning_frames
     )
-    with zenoh.open(build_config(settings_from_args(args))) as session:
+    with open_session(build_config(settings_from_args(args))) as session:
         publisher = ZenohPublisher(session)
         agent = CameraAgent(
             site,

@@ -1,8 +1,8 @@
 """``rgbw record --site SITE -o DIR [--outputs] [--force]``: write the live inputs as a recording.
 
 An existing non-empty ``-o`` directory is refused unless ``--force``, which replaces a recording
-there (its known files are removed first) but refuses a directory holding anything else
-(:func:`~rgbw_service.serve.record.prepare_output`).
+there (its known files are removed once the session is open) but refuses a directory holding
+anything else (:func:`~rgbw_service.serve.record.check_output`).
 """
 
 from __future__ import annotations
@@ -15,15 +15,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-import zenoh
-
 from rgbw_service.errors import InputError
-from rgbw_service.serve.record import Recorder, prepare_output
+from rgbw_service.serve.record import Recorder, check_output
 from rgbw_service.site.model import load_site
 from rgbw_service.transport._compat import undeclare
 from rgbw_service.transport.zenoh_config import (
     add_zenoh_arguments,
     build_config,
+    open_session,
     settings_from_args,
 )
 from rgbw_service.wire import keys
@@ -58,7 +57,8 @@ def check_arguments(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     check_arguments(args)
     site = load_site(args.site)
-    prepare_output(args.output, force=args.force)
+    stale = check_output(args.output, force=args.force)  # before any session
+    conf = build_config(settings_from_args(args))
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -66,12 +66,15 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     exprs = list(keys.inputs_all(site.site))
     if args.outputs:
         exprs += [keys.occupancy(site.site), f"{keys.ROOT}/{site.site}/identity/*"]
-    try:
-        rec = Recorder(args.output, site, reorder_ms=args.reorder_ms)
-    except OSError as exc:
-        raise InputError(f"-o {args.output}: cannot write the recording: {exc}") from None
-    deadline = None if args.seconds is None else time.monotonic() + args.seconds
-    with zenoh.open(build_config(settings_from_args(args))) as session:
+    # the session first: one that cannot open leaves no directory or empty recording in -o
+    with open_session(conf) as session:
+        try:
+            for path in stale:  # the old recording's files, now that recording can start
+                path.unlink()
+            rec = Recorder(args.output, site, reorder_ms=args.reorder_ms)
+        except OSError as exc:
+            raise InputError(f"-o {args.output}: cannot write the recording: {exc}") from None
+        deadline = None if args.seconds is None else time.monotonic() + args.seconds
         subs = [
             session.declare_subscriber(
                 e, lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes()))

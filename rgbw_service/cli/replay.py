@@ -29,6 +29,7 @@ from rgbw_service.transport.publisher import ZenohPublisher
 from rgbw_service.transport.zenoh_config import (
     add_zenoh_arguments,
     build_config,
+    open_session,
     settings_from_args,
 )
 
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, lambda *_: stop.set())
     conf = build_config(settings_from_args(args))
     first = first_record(rec, outputs=args.outputs)
-    with zenoh.open(conf) as session, ZenohPublisher(session) as pub:
+    with open_session(conf) as session, ZenohPublisher(session) as pub:
         if first is not None and args.wait_subscribers > 0:
             found = wait_for_subscribers(session, first[0], args.wait_subscribers, stop)
             if not found and not stop.is_set():

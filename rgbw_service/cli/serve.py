@@ -16,8 +16,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import zenoh
-
 from rgbw_service.errors import InputError, RgbwError, SiteError
 from rgbw_service.methods import registry
 from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper, warm_up
@@ -31,6 +29,7 @@ from rgbw_service.transport.publisher import ZenohPublisher
 from rgbw_service.transport.zenoh_config import (
     add_zenoh_arguments,
     build_config,
+    open_session,
     settings_from_args,
 )
 
@@ -167,7 +166,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
-    with zenoh.open(conf) as session:
+    with open_session(conf) as session:
         publisher = ZenohPublisher(session)
         service = build_service(args, publisher)
         with ServeNode(session, service, ident=ident):

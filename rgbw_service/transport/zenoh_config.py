@@ -3,7 +3,9 @@
 Modelled on zenoh-python's ``examples/common/common.py``: the same flags (``--mode``,
 ``--connect/-e``, ``--listen/-l``, ``--config/-c``, ``--no-multicast-scouting``,
 ``--cfg KEY:JSON5``), but parsed into one typed, frozen :class:`ZenohSettings` that programs pass
-around, and turned into a ``zenoh.Config`` by :func:`build_config` only.
+around, and turned into a ``zenoh.Config`` by :func:`build_config` only. Programs open their
+session with :func:`open_session`, which turns Zenoh's refusal (an unreachable router, a listen
+port in use) into a :class:`TransportError` naming the mode and endpoints.
 
 Precedence: start from the config file (or Zenoh's defaults), then apply ``mode``, ``connect``,
 ``listen``, ``multicast_scouting`` when they are set, then every ``cfg`` pair in order. A field
@@ -15,16 +17,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from rgbw_service.errors import InputError, format_validation_error
+from rgbw_service.errors import InputError, RgbwError, format_validation_error
 
 Mode = Literal["peer", "client", "router"]
 DEFAULT_MODE: Mode = "peer"
+MODES: tuple[Mode, ...] = ("peer", "client", "router")
+
+
+class TransportError(RgbwError):
+    """A Zenoh session cannot be opened (a router that cannot be reached, a port in use)."""
 
 
 def _check_endpoint(value: str) -> str:
@@ -88,15 +97,22 @@ def parse_cfg_pair(text: str) -> tuple[str, str]:
     return key, value
 
 
-def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the usual Zenoh flags to ``parser`` (read them back with :func:`settings_from_args`)."""
+def add_zenoh_arguments(parser: argparse.ArgumentParser, *, modes: Sequence[Mode] = MODES) -> None:
+    """Add the usual Zenoh flags to ``parser`` (read them back with :func:`settings_from_args`).
+
+    ``modes`` limits ``--mode`` to these choices (``rgbw router`` offers only ``router``).
+    """
     group = parser.add_argument_group("zenoh")
     group.add_argument(
         "--mode",
         "-m",
-        choices=["peer", "client", "router"],
+        choices=list(modes),
         default=None,
-        help=f"the Zenoh session mode (default: the config file's, else {DEFAULT_MODE})",
+        help=(
+            f"the Zenoh session mode (default: the config file's, else {DEFAULT_MODE})"
+            if len(modes) > 1
+            else f"the Zenoh session mode: {modes[0]} only (the default)"
+        ),
     )
     group.add_argument(
         "--connect",
@@ -194,3 +210,49 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
         except Exception as exc:
             raise InputError(f"zenoh config {key}: Zenoh refused {value!r}: {exc}") from None
     return conf
+
+
+def config_value(conf: zenoh.Config, key: str) -> Any:
+    """The JSON value of ``key`` in ``conf`` (None when Zenoh's default applies)."""
+    return json.loads(conf.get_json(key))
+
+
+def endpoints_of(conf: zenoh.Config, which: Literal["connect", "listen"]) -> list[str]:
+    """The ``connect`` or ``listen`` endpoints ``conf`` gives its session's mode.
+
+    Zenoh keeps either a list or a per-mode object (its defaults, e.g. ``tcp/[::]:7447`` for a
+    router); the latter is resolved with the config's mode (peer when unset).
+    """
+    value = config_value(conf, f"{which}/endpoints")
+    if isinstance(value, dict):
+        value = value.get(config_value(conf, "mode") or DEFAULT_MODE, [])
+    return [str(v) for v in value or []]
+
+
+_WHICH: tuple[Literal["connect", "listen"], ...] = ("connect", "listen")
+_RUST_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")
+
+
+def open_session(conf: zenoh.Config) -> zenoh.Session:
+    """``zenoh.open(conf)``, the one way rgbw's programs open a session.
+
+    Raises
+    ------
+    TransportError
+        when Zenoh cannot open it (client mode without a reachable router, a listen endpoint
+        in use, …); the message names the mode and endpoints and Zenoh's reason, e.g.
+        ``cannot open the Zenoh session (mode client, connect tcp/127.0.0.1:7447): Unable to
+        connect to any of [Single(tcp/127.0.0.1:7447)]!``.
+    """
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        where = [f"mode {config_value(conf, 'mode') or DEFAULT_MODE}"]
+        for which in _WHICH:
+            endpoints = endpoints_of(conf, which)
+            if endpoints:
+                where.append(f"{which} {', '.join(endpoints)}")
+        reason = _RUST_LOCATION.sub("", str(exc)).strip()
+        raise TransportError(
+            f"cannot open the Zenoh session ({'; '.join(where)}): {reason}"
+        ) from None
