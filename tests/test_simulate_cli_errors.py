@@ -96,3 +96,25 @@ def test_crowd_flags_are_refused_with_calibration(
     assert main(["simulate", "--seconds", "0.2", "-o", str(tmp_path / "scene")]) == 0
     meta = json.loads((tmp_path / "scene" / "meta.json").read_text())
     assert meta["config"]["people"] == 10
+
+
+def test_an_old_recording_is_replaced_only_with_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "scene"
+    video = out / "video.avi"
+    first = ["--seed", "1", "-o", str(out), "--video", str(video), "--video-scale", "1"]
+    assert main(["simulate", "--seconds", "0.2", *first]) == 0
+    old = (out / "truth.csv").read_bytes()
+    err = _fails(["--seed", "2", "-o", str(out)], capsys)
+    assert "-o/--output" in err and "pass --force" in err
+    assert (out / "truth.csv").read_bytes() == old  # nothing touched
+    # --force replaces the recording and the video this command writes again
+    again = ["--seed", "2", "-o", str(out), "--video", str(video), "--video-scale", "1"]
+    assert main(["simulate", "--seconds", "0.2", "--force", *again]) == 0
+    assert (out / "truth.csv").read_bytes() != old
+    # without --video, the old video is a file --force does not delete
+    (out / "notes.txt").write_text("mine")
+    err = _fails(["--seed", "3", "-o", str(out), "--force"], capsys)
+    assert "notes.txt" in err and "video.avi" in err
+    assert (out / "notes.txt").exists()

@@ -19,7 +19,8 @@ from rgbw_service.cli import serve as serve_cli
 from rgbw_service.cli.main import build_parser, main
 from rgbw_service.errors import InputError
 from rgbw_service.recording import Recording, RecordingWriter
-from rgbw_service.serve.record import Recorder, prepare_output
+from rgbw_service.recording.output import prepare_output
+from rgbw_service.serve.record import Recorder
 from rgbw_service.serve.replay import first_time, replay
 from rgbw_service.site.default import default_site
 from rgbw_service.stream.fuser import Fuser

@@ -2,7 +2,7 @@
 
 An existing non-empty ``-o`` directory is refused unless ``--force``, which replaces a recording
 there (its known files are removed once the session is open) but refuses a directory holding
-anything else (:func:`~rgbw_service.serve.record.check_output`).
+anything else (:func:`~rgbw_service.recording.output.check_output`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from rgbw_service.errors import InputError
-from rgbw_service.serve.record import Recorder, check_output
+from rgbw_service.recording.output import check_output
+from rgbw_service.serve.record import Recorder
 from rgbw_service.site.model import load_site
 from rgbw_service.transport._compat import undeclare
 from rgbw_service.transport.zenoh_config import (

@@ -10,6 +10,7 @@ from pydantic import ValidationError
 
 from rgbw_service.cli.progress import Progress
 from rgbw_service.errors import InputError
+from rgbw_service.recording.output import check_output
 from rgbw_service.sim import SimConfig, render_video, simulate
 from rgbw_service.site.default import default_site
 from rgbw_service.site.model import Site, load_site
@@ -29,6 +30,11 @@ def register(subparsers: Any) -> None:
         ),
     )
     p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the recording in a non-empty -o directory (only a recording's files)",
+    )
     p.add_argument(
         "--people",
         type=int,
@@ -118,13 +124,21 @@ def _first_non_directory(path: Path) -> Path | None:
     return None
 
 
-def check_paths(args: argparse.Namespace, site: Site | None) -> None:
-    """Check ``-o`` and the ``--video`` flags before anything is simulated."""
+def check_paths(args: argparse.Namespace, site: Site | None) -> list[Path]:
+    """Check ``-o`` and the ``--video`` flags before anything is simulated; return the files of
+    an old recording in ``-o`` that ``--force`` replaces (:func:`check_output`)."""
     out = Path(args.output)
     blocker = _first_non_directory(out)
     if blocker is not None:
         what = "it is a file" if blocker == out else f"{blocker} is a file"
         raise InputError(f"-o/--output {out}: expected a directory (new or existing); {what}")
+    video_here = args.video is not None and Path(args.video).resolve().parent == out.resolve()
+    stale = check_output(
+        out,
+        force=args.force,
+        flag="-o/--output",
+        also=(Path(args.video).name,) if video_here else (),
+    )
     if args.video is None:
         for flag, given in (
             ("--video-scale", args.video_scale),
@@ -132,7 +146,7 @@ def check_paths(args: argparse.Namespace, site: Site | None) -> None:
         ):
             if given is not None:
                 raise InputError(f"{flag}: only with --video (there is no video to render)")
-        return
+        return stale
     video = Path(args.video)
     if video.suffix.lower() not in VIDEO_SUFFIXES:
         raise InputError(
@@ -157,6 +171,7 @@ def check_paths(args: argparse.Namespace, site: Site | None) -> None:
             f"--video-scale: {scale} × the mask size {cam.width}×{cam.height} of camera "
             f"{cam.id} exceeds 4096 pixels"
         )
+    return stale
 
 
 def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimConfig:
@@ -196,7 +211,9 @@ def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimC
 def run(args: argparse.Namespace) -> int:
     site = site_from_args(args)
     config = config_from_args(args, site)
-    check_paths(args, site)  # before the long work
+    stale = check_paths(args, site)  # before the long work
+    for path in stale:  # --force: the old recording's files
+        path.unlink()
     with Progress(config.n_frames, "simulate") as progress:
         out = simulate(config, args.output, site=site, progress=progress)
     print(f"wrote {out} ({config.n_frames} frames, {config.seconds:g} s, preset {config.preset})")
