@@ -7,13 +7,13 @@ bound regressors, fingerprints) is written as ``rgbw.radio-model/1`` (``docs/rad
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from rgbw_service.cli.paths import check_file_to_write
 from rgbw_service.errors import InputError
 from rgbw_service.radio.model import ModelParams, fit_model
 from rgbw_service.radio.samples import labelled_samples
@@ -50,14 +50,7 @@ def check_args(args: argparse.Namespace) -> None:
         raise InputError(f"--window-ms: expected a positive number of ms, got {args.window_ms}")
     if args.seed < 0:
         raise InputError(f"--seed: expected an integer ≥ 0, got {args.seed}")
-    out: Path = args.output
-    parent = out.parent
-    if out.is_dir():
-        raise InputError(f"--output {out}: is a directory (expected a model file to write)")
-    if not parent.is_dir():
-        raise InputError(f"--output {out}: the directory {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"--output {out}: the directory {parent} is not writable")
+    check_file_to_write(args.output, "--output", "a model file")
 
 
 def run(args: argparse.Namespace) -> int:

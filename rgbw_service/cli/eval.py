@@ -116,7 +116,9 @@ def _check_args(args: argparse.Namespace) -> None:
             raise InputError(
                 "--model: the identity task needs a fitted radio model (rgbw calibrate)"
             )
-        _check_detector(args.detector or "cascade")
+        from rgbw_service.track.evaluate import check_detector
+
+        check_detector(args.detector or "cascade")
         return
     registry.get(args.method)  # an unknown --method is refused before the recording is read
     if args.detector is not None:
@@ -128,18 +130,6 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.threshold is not None and not (math.isfinite(args.threshold) and args.threshold > 0):
         raise InputError(
             f"--threshold: expected a positive distance in metres, got {args.threshold}"
-        )
-
-
-def _check_detector(detector: str) -> None:
-    from rgbw_service.track.evaluate import is_noisy_truth, noisy_truth
-
-    if is_noisy_truth(detector):
-        noisy_truth(detector)  # checks SD and MISS
-    elif detector not in registry.available():
-        known = ", ".join(registry.available())
-        raise InputError(
-            f"--detector: unknown method {detector!r} (known: {known}, noisy-truth[:SD:MISS])"
         )
 
 

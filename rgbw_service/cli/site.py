@@ -18,6 +18,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from rgbw_service.cli.paths import check_file_to_write
 from rgbw_service.errors import InputError
 from rgbw_service.site import ground_coverage, load_site, parse_site
 from rgbw_service.site.calibrate import (
@@ -269,11 +270,7 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
 # -- output files ---------------------------------------------------------------------------
 def check_out(path: str, *, force: bool, flag: str = "--out") -> Path:
     """``path`` as a file to write: its directory exists, and it is new unless ``force``."""
-    out = Path(path)
-    if out.is_dir():
-        raise InputError(f"{flag} {out}: is a directory; expected a file name")
-    if not out.parent.is_dir():
-        raise InputError(f"{flag} {out}: the directory {out.parent} does not exist")
+    out = check_file_to_write(Path(path), flag)
     if out.exists() and not force:
         raise InputError(f"{flag} {out}: the file exists; pass --force to overwrite it")
     return out

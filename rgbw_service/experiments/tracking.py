@@ -35,16 +35,15 @@ from typing import Any
 
 from rgbw_service.cli import plugins
 from rgbw_service.errors import InputError
-from rgbw_service.methods import registry
 from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.track.evaluate import (
     CURVE_EDGES_S,
     NOISY_TRUTH,
     accuracy_curve,
+    check_detector,
     identity_for,
     identity_summary,
     is_noisy_truth,
-    noisy_truth,
     perfect_association,
     run_recording,
     same_track_runs,
@@ -119,10 +118,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     bad = TUNING_SEEDS & set(args.seeds)
     if bad and not args.allow_tuning_seeds:
         raise SystemExit(f"seeds {sorted(bad)} were used for tuning; pass --allow-tuning-seeds")
-    if is_noisy_truth(args.detector):
-        noisy_truth(args.detector)  # its SD and MISS, before any scene is simulated
-    else:
-        registry.get(args.detector, flag="--detector")
+    check_detector(args.detector)  # before any scene is simulated
     params = with_overrides(identity_for(args.detector), args.param)
     crowd = crowd_overrides(args.preset, args.crowd)
     crowd_block = None

@@ -132,6 +132,20 @@ def noisy_truth(detector: str, *, seed: int = 0) -> NoisyTruthDetector:
     return NoisyTruthDetector(sd=sd, miss=miss, seed=seed)
 
 
+def check_detector(detector: str) -> None:
+    """Refuse a bad ``--detector`` before any work: an unknown method, or noisy truth with a
+    bad SD or MISS (InputError naming the flag)."""
+    from rgbw_service.methods import registry
+
+    if is_noisy_truth(detector):
+        noisy_truth(detector)
+    elif detector not in registry.available():
+        known = ", ".join(registry.available())
+        raise InputError(
+            f"--detector: unknown method {detector!r} (known: {known}, {NOISY_TRUTH}[:SD:MISS])"
+        )
+
+
 def detections_path(cache_dir: Path, recording: Recording, detector: str, model: Path) -> Path:
     """Where the detections of ``detector`` on ``recording`` (with radio ``model``) are kept."""
     return cache_dir / f"det-{recording.directory.name}-{detector}-{model.stem}.npz"
