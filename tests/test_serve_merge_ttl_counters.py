@@ -251,3 +251,22 @@ def test_every_status_counter_is_documented() -> None:
                 :80
             ]
         )
+
+
+def test_identity_sweep_and_query_share_one_clock_in_a_fast_replay() -> None:
+    """At replay speed 10 frame time runs 10× ahead of the service clock. The memory sweep
+    must not forget a device that the query still answers for (both use ``clock_ms``)."""
+    site = default_site()
+    cam = site.camera(None)
+    clock = Clock(T)
+    svc = Service(site, Capture(), MemoryPublisher(), clock_ms=clock, identity_ttl_ms=30_000)
+    mask = np.zeros((cam.height, cam.width), dtype=bool)
+    svc.publish(FrameBundle(T, cam.id, mask, ()), [PersonOut(1.0, 1.0, 1, "early")])
+    for k in range(1, 9):  # 80 s of frame time in 8 s of service clock
+        clock.t = T + 1_000 * k
+        svc.publish(FrameBundle(T + 10_000 * k, cam.id, mask, ()), [PersonOut(2, 2, 2, "late")])
+    assert sorted(k.rsplit("/", 1)[1] for k, _ in svc.state_identity("*")) == ["early", "late"]
+    clock.t = T + 30_001  # now the query forgets "early"; the next sweep may drop it
+    assert [k.rsplit("/", 1)[1] for k, _ in svc.state_identity("*")] == ["late"]
+    svc.publish(FrameBundle(T + 100_000, cam.id, mask, ()), [PersonOut(2, 2, 2, "late")])
+    assert "early" not in svc._state_identity

@@ -176,7 +176,7 @@ def test_replay_keeps_the_schedule_and_shifts_loops(tmp_path: Path) -> None:
 
 def test_identity_state_forgets_devices_after_the_ttl() -> None:
     """Phones that change their addresses: the state queryable keeps only the devices updated
-    within ``identity_ttl_ms`` (swept every 10 s of frame time)."""
+    within ``identity_ttl_ms``, and memory holds little more (swept every 10 s of frame time)."""
     import pytest
 
     from rgbw_service.errors import InputError
@@ -191,13 +191,18 @@ def test_identity_state_forgets_devices_after_the_ttl() -> None:
     site = default_site()
     cam = site.camera(None)
     mask = np.zeros((cam.height, cam.width), dtype=bool)
-    svc = Service(site, NoEngine(), MemoryPublisher(), identity_ttl_ms=30_000)
+    now = [0]  # live: the service clock follows frame time (here 20 ms behind)
+    svc = Service(
+        site, NoEngine(), MemoryPublisher(), identity_ttl_ms=30_000, clock_ms=lambda: now[0]
+    )
     for k in range(120):  # a new address every second for 2 minutes
         t = 1_000_000 + 1000 * k
+        now[0] = t + 20
         svc.publish(FrameBundle(t, cam.id, mask, ()), [PersonOut(1.0, 1.0, 7, f"mac-{k}")])
     kept = [k.rsplit("/", 1)[1] for k, _ in svc.state_identity("*")]
     assert "mac-119" in kept and "mac-0" not in kept
-    assert len(kept) <= 30 + 10 + 1
+    assert len(kept) <= 30 + 1
+    assert len(svc._state_identity) <= 30 + 10 + 1  # memory: what the sweep has not reached
     with pytest.raises(InputError, match="--identity-ttl-s: expected a positive time"):
         Service(site, NoEngine(), MemoryPublisher(), identity_ttl_ms=0)
 

@@ -82,8 +82,8 @@ class Service:
     selfcal : live self-calibration fed with every processed frame (None: off)
     identity_ttl_ms : the identity state (``state/identity/<device>``) answers for a device this
         long after its last update, ms, by ``clock_ms`` at the query against the update's
-        ``published`` time; older entries are also removed (every 10 s of frame time) so that
-        memory stays bounded when phones change their addresses
+        ``published`` time; entries older by the same clock are also removed (checked every
+        10 s of frame time) so that memory stays bounded when phones change their addresses
     """
 
     def __init__(
@@ -256,8 +256,11 @@ class Service:
             self._latency_ms.append(now - frame.t)
             if frame.t - self._swept >= 10_000:
                 self._swept = frame.t
-                horizon = frame.t - self.identity_ttl_ms
-                old = [d for d, (t, _, _) in self._state_identity.items() if t < horizon]
+                # the query's clock (clock_ms at the update), not frame time: in a replay
+                # faster than real time frame time runs ahead, and the sweep would forget
+                # devices that the query still answers for
+                horizon = now - self.identity_ttl_ms
+                old = [d for d, (_, pub, _) in self._state_identity.items() if pub < horizon]
                 for d in old:
                     del self._state_identity[d]
         self._inc("frames_published", 1)
