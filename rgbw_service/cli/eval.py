@@ -150,10 +150,22 @@ def _print_left_out(left_out: Mapping[str, int]) -> None:
         print(f"left out: {k}: {v}", file=sys.stderr)
 
 
+def _warn_without_rss(rec: Recording, args: argparse.Namespace, scan: RecordingScan) -> None:
+    """A method that uses W, on a recording without RSS, is scored without it: say so."""
+    family = "identity" if args.task == "identity" else registry.get(args.method).family
+    if scan.samples == 0 and family != "RGB only":
+        print(
+            f"rgbw eval: warning: {rec.directory}: the recording has no RSS samples: "
+            f"{args.method} ({family}) runs without W",
+            file=sys.stderr,
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     _check_args(args)
     rec = Recording(args.recording)
     scan = _scan(rec)
+    _warn_without_rss(rec, args, scan)
     if args.task == "identity":
         return _run_identity(rec, args, scan)
     if args.method == "trilateration" and len(rec.site.antennas) < MIN_ANTENNAS:

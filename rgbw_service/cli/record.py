@@ -1,6 +1,7 @@
 """``rgbw record --site SITE -o DIR [--outputs] [--force]``: write the live inputs as a recording.
 
-An existing non-empty ``-o`` directory is refused unless ``--force``, which replaces a recording
+SIGINT or SIGTERM stops the recording cleanly (every record received is written). An existing
+non-empty ``-o`` directory is refused unless ``--force``, which replaces a recording
 there (its known files are removed once the session is open) but refuses a directory holding
 anything else (:func:`~rgbw_service.recording.output.check_output`).
 """
@@ -62,7 +63,10 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     conf = build_config(settings_from_args(args))
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, lambda *_: stop.set())
+        # SIGTERM too (kill, a service manager): stopping writes the reorder buffer and closes
+        # the file; dying on it would lose the last records and leave a truncated tail
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
     inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
     exprs = list(keys.inputs_all(site.site))
     if args.outputs:

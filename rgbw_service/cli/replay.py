@@ -1,7 +1,9 @@
 """``rgbw replay RECORDING [--speed X] [--loop] [--retime] [--outputs]``: a simulated site on
 the bus.
 
-Only the recording's inputs are published unless ``--outputs``. Before the first record, the
+The whole recording is read once before the session opens (:func:`check_recording`): a
+malformed record stops the command before anything is published. Only the recording's inputs
+are published unless ``--outputs``. Before the first record, the
 command waits (``--wait-subscribers``, default 5 s) until Zenoh knows a subscriber of the first
 record's key, then :data:`SETTLE_S` more: Zenoh reports *whether* a subscriber matches, not how
 many, and on a peer mesh the other subscribers (found by gossip) declare themselves a few
@@ -96,9 +98,18 @@ def wait_for_subscribers(
     return not stop.is_set()
 
 
+def check_recording(rec: Recording) -> None:
+    """Read the whole stream once before anything is published: a malformed record (or a
+    truncated tail) raises RecordingError naming it now, not after a long replay, and no
+    payload other readers would refuse reaches the bus."""
+    for _ in rec.messages():
+        pass
+
+
 def run(args: argparse.Namespace) -> int:
     check_arguments(args)
     rec = Recording(args.recording)
+    check_recording(rec)
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, lambda *_: stop.set())

@@ -18,8 +18,9 @@ from rgbw_service.evaluation.localization import (
 from rgbw_service.methods.base import Localizer
 from rgbw_service.radio.samples import clean_sample
 from rgbw_service.recording.reader import Recording, TruthFrame
+from rgbw_service.recording.writer import STREAM, TRUTH
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle, bundle_frames
-from rgbw_service.wire.codec import FgFrame, RssSample
+from rgbw_service.wire.codec import FgFrame, Message, RssSample
 
 
 @dataclass
@@ -41,12 +42,31 @@ class EvalResult:
         return out
 
 
+def _without_repeats(
+    messages: Iterator[Message], camera: str, left_out: Counter[str] | None = None
+) -> Iterator[Message]:
+    """``messages`` less the frames of ``camera`` at the time of its previous frame (a repeated
+    frame, as a retried publish records it): dropped, as the live fuser drops them, and
+    counted in ``left_out["duplicate_frames"]``."""
+    last: int | None = None
+    for msg in messages:
+        if isinstance(msg, FgFrame) and msg.camera == camera:
+            if msg.t == last:
+                if left_out is not None:
+                    left_out["duplicate_frames"] += 1
+                continue
+            last = msg.t
+        yield msg
+
+
 def iter_frames(
     recording: Recording, *, window_ms: int = DEFAULT_WINDOW_MS, camera: str | None = None
 ) -> Iterator[FrameBundle]:
-    """The recording's frames of one camera (the site's first by default), bundled with RSS."""
+    """The recording's frames of one camera (the site's first by default), bundled with RSS;
+    a frame repeated at the same time is used once (:func:`scan_recording` counts them)."""
     cam = recording.site.camera(camera).id
-    return bundle_frames((m for _, _, m in recording.messages()), window_ms=window_ms, camera=cam)
+    messages = _without_repeats((m for _, _, m in recording.messages()), cam)
+    return bundle_frames(messages, window_ms=window_ms, camera=cam)
 
 
 @dataclass
@@ -55,25 +75,30 @@ class RecordingScan:
 
     frames: int
     left_out: Counter[str]
+    samples: int = 0  # RSS samples, of any device
 
 
 def scan_recording(recording: Recording, *, camera: str | None = None) -> RecordingScan:
-    """Count the frames of one camera (the site's first by default) and the RSS readings the
-    radio pipeline leaves out, by reason (unknown antenna, NaN, out of range: the keys
-    ``rgbw calibrate`` prints, :func:`~rgbw_service.radio.samples.clean_sample`).
+    """Count the frames of one camera (the site's first by default), the RSS samples, and what
+    is left out, by reason: the RSS readings the radio pipeline leaves out (unknown antenna,
+    NaN, out of range: the keys ``rgbw calibrate`` prints,
+    :func:`~rgbw_service.radio.samples.clean_sample`) and ``duplicate_frames``, frames of the
+    camera repeated at the same time (:func:`iter_frames` uses each once).
 
     A quick pass (no localization): it also stops at a malformed record (RecordingError)
     before any long work.
     """
     cam = recording.site.camera(camera).id
     antennas = recording.site.antenna_ids
-    frames, left_out = 0, Counter[str]()
-    for _, _, msg in recording.messages():
+    scan = RecordingScan(0, Counter[str]())
+    messages = (m for _, _, m in recording.messages())
+    for msg in _without_repeats(messages, cam, scan.left_out):
         if isinstance(msg, RssSample):
-            clean_sample(msg, antennas, left_out)
+            scan.samples += 1
+            clean_sample(msg, antennas, scan.left_out)
         elif isinstance(msg, FgFrame) and msg.camera == cam:
-            frames += 1
-    return RecordingScan(frames, left_out)
+            scan.frames += 1
+    return scan
 
 
 def paired_truth(
@@ -81,17 +106,17 @@ def paired_truth(
 ) -> Iterator[tuple[FrameBundle, TruthFrame]]:
     """Pair each frame with the truth at its time (an empty truth when nobody is in view).
 
-    Truth rows at a time that has no frame of this camera raise RecordingError: the truth
-    file must describe the frames of the stream.
+    Truth rows at a time that has no frame of this camera (between frames or after the last)
+    raise RecordingError naming the line: the truth file must describe the frames of the
+    stream.
     """
     truth = recording.truth_frames()
     pending: TruthFrame | None = next(truth, None)
+    camera = recording.site.camera(None).id
     for fb in frames:
-        while pending is not None and pending.t < fb.t:
-            raise RecordingError(
-                f"{recording.directory}: truth.csv has rows at t={pending.t} where the stream "
-                "has no frame of this camera"
-            )
+        camera = fb.camera
+        if pending is not None and pending.t < fb.t:
+            raise _unmatched_truth(recording, pending, camera)
         if pending is not None and pending.t == fb.t:
             yield fb, pending
             pending = next(truth, None)
@@ -105,6 +130,15 @@ def paired_truth(
                     device=(),
                 ),
             )
+    if pending is not None:  # rows after the last frame
+        raise _unmatched_truth(recording, pending, camera)
+
+
+def _unmatched_truth(recording: Recording, tf: TruthFrame, camera: str) -> RecordingError:
+    return RecordingError(
+        f"{recording.directory / TRUTH}: line {tf.line}: t={tf.t}: expected the time of a frame "
+        f"of camera {camera!r} in {STREAM}, got a time at which it has none"
+    )
 
 
 def evaluate(

@@ -10,10 +10,10 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import groupby
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import msgpack
 import numpy as np
@@ -29,21 +29,27 @@ _CHUNK = 1 << 16
 
 @dataclass(frozen=True)
 class TruthRow:
+    """One row of ``truth.csv``; ``line`` is its line number in the file (0: not read from a
+    file), left out of comparisons."""
+
     t: int
     person: int
     x: float
     y: float
     device: str | None
+    line: int = field(default=0, compare=False)
 
 
 @dataclass(frozen=True)
 class TruthFrame:
-    """Everyone in view at one frame time: ``xy`` of shape (n, 2), ``person`` and ``device``."""
+    """Everyone in view at one frame time: ``xy`` of shape (n, 2), ``person`` and ``device``;
+    ``line`` is the ``truth.csv`` line of its first row (0: not read from a file)."""
 
     t: int
     person: np.ndarray
     xy: np.ndarray
     device: tuple[str | None, ...]
+    line: int = field(default=0, compare=False)
 
     def people_xy(self) -> np.ndarray:
         """One position per person, shape (n_people, 2): a person listed once per device they
@@ -75,24 +81,31 @@ class Recording:
 
     # -- stream ---------------------------------------------------------------------------------
     def iter_raw(self) -> Iterator[tuple[int, str, dict[str, Any]]]:
-        """Yield ``(index, key, payload map)`` for every record, checking only the envelope."""
+        """Yield ``(index, key, payload map)`` for every record, checking only the envelope:
+        ``[str, map]``, an integer ``t`` ≥ 0, in non-decreasing time, no truncated tail."""
         path = self.directory / STREAM
         last_t: int | None = None
         with open(path, "rb") as f:
             unpacker = msgpack.Unpacker(f, raw=False, strict_map_key=False, read_size=_CHUNK)
             index = -1
+            end = 0  # where the last whole record ends, bytes
             while True:
                 index += 1
                 try:
                     rec = unpacker.unpack()
                 except msgpack.OutOfData:
-                    if unpacker.tell() != path.stat().st_size:
+                    # (the unpacker's position after OutOfData may include the partial bytes)
+                    size = path.stat().st_size
+                    if end != size:
                         raise RecordingError(
-                            f"{path}: record {index}: truncated (the file ends inside a record)"
+                            f"{path}: record {index}: truncated (the file ends inside a record: "
+                            f"byte {end} to the end, {size} bytes; the {index} records before it "
+                            f"are whole: cut the file to {end} bytes to read them)"
                         ) from None
                     return
                 except (ValueError, msgpack.FormatError, msgpack.StackError) as exc:
                     raise RecordingError(f"{path}: record {index}: not msgpack ({exc})") from None
+                end = unpacker.tell()
                 if not isinstance(rec, list | tuple) or len(rec) != 2:
                     raise RecordingError(
                         f"{path}: record {index}: expected an array [key, payload], got "
@@ -105,34 +118,29 @@ class Recording:
                 if not isinstance(payload, dict):
                     raise RecordingError(f"{path}: record {index}: payload: expected a map")
                 t = payload.get("t")
-                if isinstance(t, int) and not isinstance(t, bool):
-                    if last_t is not None and t < last_t:
-                        raise RecordingError(
-                            f"{path}: record {index}: t={t} is before the previous record's "
-                            f"t={last_t} (records must be in non-decreasing capture time)"
-                        )
-                    last_t = t
+                if isinstance(t, bool) or not isinstance(t, int) or t < 0:
+                    got = "no t field" if "t" not in payload else f"{type(t).__name__} {t!r}"
+                    raise RecordingError(
+                        f"{path}: record {index}: t: expected an integer ≥ 0 (capture time, "
+                        f"UNIX ms), got {got}"
+                    )
+                if last_t is not None and t < last_t:
+                    raise RecordingError(
+                        f"{path}: record {index}: t={t} is before the previous record's "
+                        f"t={last_t} (records must be in non-decreasing capture time)"
+                    )
+                last_t = t
                 yield index, key, payload
 
     def messages(self) -> Iterator[tuple[int, str, Message]]:
         """Yield ``(index, key, decoded message)`` of the inputs; a malformed record raises
         RecordingError. Recorded outputs of rgbw-serve (``rgbw record --outputs``) are skipped
         (read them with :meth:`iter_raw`)."""
-        site = self.site.site
         for index, key, payload in self.iter_raw():
             if keys.is_output(key):
                 continue
             try:
-                parsed = keys.parse_input(key)
-                if parsed.site != site:
-                    raise PayloadError(
-                        f"key: site {parsed.site!r} is not this recording's {site!r}"
-                    )
-                msg = codec.decode(parsed.kind, payload)
-                if isinstance(msg, codec.FgFrame) and msg.camera != parsed.name:
-                    raise PayloadError(f"camera: {msg.camera!r} does not match the key {key!r}")
-                if isinstance(msg, codec.RssSample) and msg.device != parsed.name:
-                    raise PayloadError(f"device: {msg.device!r} does not match the key {key!r}")
+                msg = check_input(self.site, key, payload)
             except PayloadError as exc:
                 raise RecordingError(f"{self.directory / STREAM}: record {index}: {exc}") from None
             yield index, key, msg
@@ -143,8 +151,8 @@ class Recording:
         path = self.directory / TRUTH
         if not path.is_file():
             raise RecordingError(f"{self.directory}: {TRUTH} is missing (no ground truth)")
-        with open(path, newline="", encoding="utf-8") as f:
-            reader = csv.reader(f)
+        with open(path, "rb") as f:
+            reader = csv.reader(_text_lines(path, f))
             header = next(reader, None)
             if header is None or tuple(h.strip() for h in header) != TRUTH_HEADER:
                 raise RecordingError(
@@ -152,7 +160,8 @@ class Recording:
                     f"{','.join(header) if header else 'nothing'}"
                 )
             last_t: int | None = None
-            for line, row in enumerate(reader, start=2):
+            for row in reader:
+                line = reader.line_num
                 if len(row) != 5:
                     raise RecordingError(f"{path}: line {line}: expected 5 fields, got {len(row)}")
                 try:
@@ -165,7 +174,7 @@ class Recording:
                 if last_t is not None and t < last_t:
                     raise RecordingError(f"{path}: line {line}: t={t} before t={last_t}")
                 last_t = t
-                yield TruthRow(t, person, x, y, row[4].strip() or None)
+                yield TruthRow(t, person, x, y, row[4].strip() or None, line)
 
     def truth_frames(self) -> Iterator[TruthFrame]:
         """Yield the truth grouped by frame time, in time order."""
@@ -176,7 +185,45 @@ class Recording:
                 person=np.array([r.person for r in rows], dtype=np.int64),
                 xy=np.array([[r.x, r.y] for r in rows], dtype=float).reshape(-1, 2),
                 device=tuple(r.device for r in rows),
+                line=rows[0].line,
             )
+
+
+def _text_lines(path: Path, f: IO[bytes]) -> Iterator[str]:
+    """The lines of a UTF-8 file (a leading byte-order mark is skipped), line ends kept for
+    :mod:`csv`; bytes that are not UTF-8 raise RecordingError naming the line."""
+    for n, raw in enumerate(f, start=1):
+        try:
+            yield raw.decode("utf-8-sig" if n == 1 else "utf-8")
+        except UnicodeDecodeError as exc:
+            raise RecordingError(
+                f"{path}: line {n}: expected UTF-8 text, got byte 0x{raw[exc.start]:02x} at "
+                f"column {exc.start + 1} ({exc.reason})"
+            ) from None
+
+
+def check_input(site: Site, key: str, payload: dict[str, Any]) -> Message:
+    """The decoded input record ``(key, payload)`` of a recording of ``site``, checked as
+    :meth:`Recording.messages` reads it (the key's site, kind and name, the payload's layout,
+    a mask of the size of its camera in the site), or PayloadError with the reason. The
+    recorder writes only what passes (``serve/record.py``)."""
+    parsed = keys.parse_input(key)
+    if parsed.site != site.site:
+        raise PayloadError(f"key: site {parsed.site!r} is not this recording's {site.site!r}")
+    msg = codec.decode(parsed.kind, payload)
+    if isinstance(msg, codec.FgFrame):
+        if msg.camera != parsed.name:
+            raise PayloadError(f"camera: {msg.camera!r} does not match the key {key!r}")
+        cams = {c.id: c for c in site.cameras}
+        cam = cams.get(msg.camera)
+        if cam is not None and (msg.height, msg.width) != (cam.height, cam.width):
+            raise PayloadError(
+                f"width, height: expected {cam.width}×{cam.height} (camera {msg.camera!r} of the "
+                f"site), got {msg.width}×{msg.height}"
+            )
+    elif msg.device != parsed.name:
+        raise PayloadError(f"device: {msg.device!r} does not match the key {key!r}")
+    return msg
 
 
 def open_recording(directory: str | Path) -> Recording:
