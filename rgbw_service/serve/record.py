@@ -3,8 +3,12 @@
 Messages arrive out of order; a recording must be in non-decreasing capture time. The recorder
 keeps a reorder buffer of ``reorder_ms`` (by capture time) and writes records in time order,
 copying the wire bytes verbatim (so replay → record gives back the same stream). A message older
-than what was already written is counted as ``late`` and logged, never written out of order; a
-payload without an integer ``t`` is counted as ``invalid``.
+than what was already written is counted as ``late`` and logged, never written out of order. A
+message that readers would refuse is counted as ``invalid`` and not written, so that one bad
+publisher cannot make the rest of a recording unreadable: a payload without an integer ``t`` ≥ 0,
+and an input (foreground or RSS) that fails :func:`~rgbw_service.recording.reader.check_input`
+(its key, layout, or a mask of another size than the site's camera). Recorded outputs are checked
+for ``t`` only, as readers do.
 
 The recording directory is guarded by :mod:`rgbw_service.recording.output`.
 """
@@ -17,8 +21,10 @@ from collections import Counter
 from pathlib import Path
 
 from rgbw_service.errors import InputError, PayloadError
+from rgbw_service.recording.reader import check_input
 from rgbw_service.recording.writer import RecordingWriter
 from rgbw_service.site.model import Site
+from rgbw_service.wire import keys
 from rgbw_service.wire.codec import unpack
 
 log = logging.getLogger(__name__)
@@ -30,6 +36,7 @@ class Recorder:
     def __init__(self, directory: str | Path, site: Site, *, reorder_ms: int = 2000) -> None:
         if reorder_ms < 0:
             raise InputError(f"reorder_ms: expected 0 or more ms, got {reorder_ms}")
+        self.site = site
         self.writer = RecordingWriter(directory, site, truth=False)
         self.reorder_ms = reorder_ms
         self.counters: Counter[str] = Counter()
@@ -41,9 +48,13 @@ class Recorder:
     def add(self, key: str, payload: bytes) -> None:
         try:
             p = unpack(payload)
-            t = p.get("t") if isinstance(p, dict) else None
-            if not isinstance(t, int) or isinstance(t, bool):
-                raise PayloadError("t: expected an integer")
+            if not isinstance(p, dict):
+                raise PayloadError("payload: expected a map")
+            t = p.get("t")
+            if not isinstance(t, int) or isinstance(t, bool) or t < 0:
+                raise PayloadError("t: expected an integer ≥ 0 (capture time, UNIX ms)")
+            if not keys.is_output(key):
+                check_input(self.site, key, p)
         except PayloadError as exc:
             self.counters["invalid"] += 1
             log.warning("not recorded (%s): %s", key, exc)
