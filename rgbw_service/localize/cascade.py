@@ -35,8 +35,10 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from sklearn.base import BaseEstimator
 
 from rgbw_service.errors import InputError
+from rgbw_service.localize.checks import check_min_support, check_noise
 from rgbw_service.localize.dictionary import FOREGROUND_ONLY, Dictionary
 from rgbw_service.localize.observation import Observation
 from rgbw_service.localize.solvers.homotopy import ToleranceWarning, positive_homotopy
@@ -166,8 +168,8 @@ def cascade(
     -------
     CascadeResult
     """
-    if not 0.0 <= noise < 1.0:
-        raise InputError(f"noise: expected a share in [0, 1), got {noise}")
+    check_noise(noise)
+    check_min_support(min_support)
     F = obs.F.astype(np.float64)
     full_m = dictionary.n_points
     keep = dictionary.supported(F, min_support) if min_support > 0 else np.arange(full_m)
@@ -232,8 +234,9 @@ def cascade(
     )
 
 
-class CascadeLocalizer:
-    """Estimator around :func:`cascade` (scikit-learn style).
+class CascadeLocalizer(BaseEstimator):  # type: ignore[misc]  # sklearn ships no type stubs
+    """Estimator around :func:`cascade` (scikit-learn style: ``get_params``, ``set_params``
+    and ``sklearn.base.clone`` work; ``fit`` learns, fitted state ends in ``_``).
 
     Parameters
     ----------

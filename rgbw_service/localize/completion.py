@@ -53,7 +53,9 @@ from typing import Literal
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from rgbw_service.errors import InputError
 from rgbw_service.localize.baselines.l1 import o_lasso
+from rgbw_service.localize.checks import check_min_support, check_noise
 from rgbw_service.localize.detect import extract_detections
 from rgbw_service.localize.dictionary import Dictionary, DictionaryProblem
 from rgbw_service.localize.observation import Observation
@@ -207,7 +209,9 @@ def rgbw_complete(
     CompletionResult
     """
     if unit_at not in ("w", "fit"):
-        raise ValueError(f"unit_at: expected 'w' or 'fit', got {unit_at!r}")
+        raise InputError(f"unit_at: expected 'w' or 'fit', got {unit_at!r}")
+    check_noise(noise)
+    check_min_support(min_support)
     F = obs.F.astype(np.float64)
     full = dictionary.n_points
     keep = dictionary.supported(F, min_support) if min_support > 0 else np.arange(full)

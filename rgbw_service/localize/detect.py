@@ -51,8 +51,12 @@ def extract_detections(
     x = np.asarray(occupancy, dtype=float).ravel()
     if pts.ndim != 2 or pts.shape != (x.size, 2):
         raise InputError(f"points, occupancy: shapes {pts.shape} and {x.shape} do not match")
-    if radius <= 0 or threshold < 0:
-        raise InputError("radius must be > 0 and threshold ≥ 0")
+    if not (radius > 0 and threshold >= 0):
+        raise InputError(
+            f"radius, threshold: expected radius > 0 and threshold ≥ 0, got {radius}, {threshold}"
+        )
+    if not np.all(np.isfinite(x)):
+        raise InputError("occupancy: expected finite values (x ≥ 0), got NaN or infinite")
     on = np.flatnonzero(x > support_tol)
     if on.size == 0:
         return np.zeros((0, 2))

@@ -18,6 +18,7 @@ from rgbw_service.errors import InputError
 from rgbw_service.localize.baselines import asp, o_lasso, rgbw_asp, scoop
 from rgbw_service.localize.build import RadioBounds, build_dictionary
 from rgbw_service.localize.cascade import cascade
+from rgbw_service.localize.checks import check_min_support, check_noise
 from rgbw_service.localize.completion import CompletionResult, rgbw_complete
 from rgbw_service.localize.detect import extract_detections
 from rgbw_service.localize.dictionary import DEFAULT_FILL, Dictionary
@@ -52,6 +53,20 @@ class Params:
     complete_exclusion: float = 0.4
     complete_unit_at: Literal["w", "fit"] = "w"
     complete_w_merge: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Refuse impossible tunables at construction, not at the first frame."""
+        check_noise(self.noise)
+        check_min_support(self.min_support)
+        if not (self.threshold >= 0 and self.radius > 0):
+            raise InputError(
+                "threshold, radius: expected threshold ≥ 0 and radius > 0, got "
+                f"{self.threshold}, {self.radius}"
+            )
+        if self.complete_unit_at not in ("w", "fit"):
+            raise InputError(
+                f"complete_unit_at: expected 'w' or 'fit', got {self.complete_unit_at!r}"
+            )
 
 
 def _cascade(d: Dictionary, o: Observation, p: Params) -> np.ndarray:

@@ -145,6 +145,8 @@ def make_observation(
             if len(a) == 0:
                 continue
             if pos is not None:
+                if len(pos) != 2:
+                    raise InputError(f"device_positions: expected (x, y) in metres, got {pos!r}")
                 q = (float(pos[0]), float(pos[1]))
                 if not (np.isfinite(q[0]) and np.isfinite(q[1])):
                     raise InputError(f"device_positions: expected finite metres, got {pos!r}")
@@ -152,4 +154,6 @@ def make_observation(
             kept.append(pos)
         xy = tuple(kept)
     heard = len(device_antennas) if n_heard is None else int(n_heard)
+    if heard < 0:
+        raise InputError(f"n_heard: expected a number of devices ≥ 0, got {n_heard}")
     return Observation(F=F, W=Wf, kinds=kinds, n_heard=heard, device_images=per_dev, device_xy=xy)

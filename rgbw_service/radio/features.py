@@ -60,6 +60,8 @@ def temporal_features(
     ndarray of shape (n, 2 · α · L); row n uses only rows ≤ n (causal).
     """
     t = np.asarray(t, dtype=np.int64)
+    if t.ndim != 1:
+        raise InputError(f"t: expected shape (n,), capture times in ms, got {t.shape}")
     R = np.asarray(r_hat, dtype=float)
     if R.ndim != 2 or R.shape[0] != t.shape[0]:
         raise InputError(f"r_hat: expected shape ({t.shape[0]}, α), got {R.shape}")

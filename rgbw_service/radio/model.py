@@ -17,11 +17,12 @@ Saving and loading (:mod:`.modelfile`) use a documented msgpack layout (``docs/r
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+from sklearn.base import BaseEstimator
 from sklearn.model_selection import KFold
 
 from rgbw_service.errors import InputError, ModelError
@@ -61,36 +62,83 @@ class ModelParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.lags < 1 or self.window_ms <= 0 or self.noise_m <= 0 or self.folds < 2:
-            raise InputError(
-                "ModelParams: expected lags ≥ 1, window_ms > 0, noise_m > 0, folds ≥ 2, got "
-                f"{self.lags}, {self.window_ms}, {self.noise_m}, {self.folds}"
-            )
+        problems = _param_problems(self)
+        if problems:
+            raise InputError("\n".join(f"ModelParams.{p}" for p in problems))
 
     def lags_of(self, temporal: bool) -> int:
         return self.lags if temporal else 1
 
 
-@dataclass
-class RadioModel:
-    """Per-antenna radio model of a site. Construct with parameters, then :meth:`fit`."""
+def _param_problems(p: ModelParams) -> list[str]:
+    """One ``field: expected …, got …`` line per invalid parameter of ``p``."""
+
+    def integer(v: object) -> bool:
+        return isinstance(v, int | np.integer) and not isinstance(v, bool)
+
+    def number(v: object) -> bool:
+        return (
+            isinstance(v, int | float | np.number)
+            and not isinstance(v, bool)
+            and bool(np.isfinite(v))
+        )
+
+    out = []
+    for name, least in (("lags", 1), ("window_ms", 1), ("bound_k", 1), ("max_train", 1)):
+        v = getattr(p, name)
+        if not integer(v) or v < least:
+            out.append(f"{name}: expected an integer ≥ {least}, got {v!r}")
+    if not integer(p.folds) or p.folds < 2:
+        out.append(f"folds: expected an integer ≥ 2, got {p.folds!r}")
+    if not integer(p.seed) or p.seed < 0:
+        out.append(f"seed: expected an integer ≥ 0, got {p.seed!r}")
+    if p.correction_fit not in ("inverse", "forward"):
+        out.append(f"correction_fit: expected 'inverse' or 'forward', got {p.correction_fit!r}")
+    for name in ("noise_m", "svc_c", "svc_gamma", "svr_c", "fingerprint_cell_m"):
+        v = getattr(p, name)
+        if not number(v) or v <= 0:
+            out.append(f"{name}: expected a positive number, got {v!r}")
+    if not number(p.min_half_width_m) or p.min_half_width_m < 0:
+        out.append(f"min_half_width_m: expected a number ≥ 0, got {p.min_half_width_m!r}")
+    q = p.quantiles
+    if not (
+        isinstance(q, tuple) and len(q) == 2 and all(number(v) for v in q) and 0 < q[0] < q[1] < 1
+    ):
+        out.append(f"quantiles: expected (lo, hi) with 0 < lo < hi < 1, got {q!r}")
+    for name in ("svc_balanced", "svc_grid"):
+        if not isinstance(getattr(p, name), bool):
+            out.append(f"{name}: expected True or False, got {getattr(p, name)!r}")
+    return out
+
+
+@dataclass(eq=False)
+class RadioModel(BaseEstimator):  # type: ignore[misc]  # sklearn ships no type stubs
+    """Per-antenna radio model of a site. Construct with parameters, then :meth:`fit`.
+
+    The constructor only stores ``params``; ``get_params`` / ``set_params`` and
+    ``sklearn.base.clone`` work as for a scikit-learn estimator. The fitted state (the
+    attributes ending in ``_``) is set by :meth:`fit` or :func:`load_model`.
+    """
 
     params: ModelParams = field(default_factory=ModelParams)
     # fitted state
-    site_id_: str | None = None
-    site_fingerprint_: str | None = None
-    antenna_ids_: tuple[str, ...] = ()
-    rss0_: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    beta_: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    a_: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    b_: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    fill_: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    r_max_: float = 0.0
-    noise_: dict[str, tuple[RbfMachine, ...]] = field(default_factory=dict)  # temporal/current
-    bounds_: dict[str, tuple[tuple[RbfMachine, RbfMachine], ...]] = field(default_factory=dict)
-    ref_xy_: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    ref_rss_: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
-    info_: dict[str, Any] = field(default_factory=dict)
+    site_id_: str | None = field(default=None, init=False, repr=False)
+    site_fingerprint_: str | None = field(default=None, init=False, repr=False)
+    antenna_ids_: tuple[str, ...] = field(default=(), init=False, repr=False)
+    rss0_: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False)
+    beta_: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False)
+    a_: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False)
+    b_: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False)
+    fill_: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False)
+    r_max_: float = field(default=0.0, init=False, repr=False)
+    # temporal/current
+    noise_: dict[str, tuple[RbfMachine, ...]] = field(default_factory=dict, init=False, repr=False)
+    bounds_: dict[str, tuple[tuple[RbfMachine, RbfMachine], ...]] = field(
+        default_factory=dict, init=False, repr=False
+    )
+    ref_xy_: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), init=False, repr=False)
+    ref_rss_: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), init=False, repr=False)
+    info_: dict[str, Any] = field(default_factory=dict, init=False, repr=False)
 
     # -- identity -----------------------------------------------------------------------------
     def _fitted(self) -> None:
@@ -124,10 +172,21 @@ class RadioModel:
             ) from None
 
     # -- the per-antenna maps ------------------------------------------------------------------
+    def _columns(self, name: str, a: np.ndarray) -> np.ndarray:
+        """``a`` as floats of shape (n, α) or (α,) in antenna order; InputError otherwise."""
+        self._fitted()
+        arr = np.asarray(a, dtype=float)
+        alpha = len(self.antenna_ids_)
+        if arr.ndim not in (1, 2) or arr.shape[-1] != alpha:
+            raise InputError(
+                f"{name}: expected shape (n, {alpha}), columns in antenna order "
+                f"{', '.join(self.antenna_ids_)}, got {arr.shape}"
+            )
+        return arr
+
     def closed_form(self, rss: np.ndarray) -> np.ndarray:
         """Eq. 3 for an RSS matrix (n, α) in antenna order: radii (n, α), NaN stays NaN."""
-        self._fitted()
-        return closed_form_radius(np.asarray(rss, dtype=float), self.rss0_, self.beta_)
+        return closed_form_radius(self._columns("rss", rss), self.rss0_, self.beta_)
 
     def correct(self, antenna: str, r: np.ndarray) -> np.ndarray:
         """r̂ = (r / a_j)^(1 / b_j) for closed-form radii ``r`` of any shape (§3.1)."""
@@ -136,8 +195,7 @@ class RadioModel:
 
     def correct_all(self, r: np.ndarray) -> np.ndarray:
         """:meth:`correct` of a radius matrix (n, α) in antenna order."""
-        self._fitted()
-        r = np.asarray(r, dtype=float)
+        r = self._columns("r", r)
         # §3.1: r̂_j = (r_j / a_j)^(1 / b_j), per column
         with np.errstate(invalid="ignore"):
             return np.asarray(np.power(np.maximum(r, 0.0) / self.a_, 1.0 / self.b_))
@@ -156,6 +214,9 @@ class RadioModel:
             raise InputError(f"mode: expected one of {', '.join(NOISE_MODES)}, got {mode!r}")
         lo_m, hi_m = self.bounds_[mode][j]
         x = np.asarray(r_hat, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(x)):
+            bad = x[~np.isfinite(x)][0]
+            raise InputError(f"r_hat: expected finite corrected radii, metres, got {bad}")
         X = x[:, None]
         h = self.params.min_half_width_m
         # Eq. 5: B_l(r̂) < r̂ < B_h(r̂)
@@ -198,7 +259,19 @@ class RadioModel:
 
     # -- fitting ------------------------------------------------------------------------------
     def fit(self, site: Site, samples: LabelledSamples) -> RadioModel:
-        """Fit every per-antenna piece on labelled samples of ``site``; returns self."""
+        """Fit every per-antenna piece on labelled samples of ``site``; returns self.
+
+        A fit that raises leaves the model as it was (unfitted, or with its previous fit).
+        """
+        fitted = RadioModel(params=self.params)
+        fitted._learn(site, samples)
+        for f in fields(self):
+            if f.name.endswith("_"):
+                setattr(self, f.name, getattr(fitted, f.name))
+        return self
+
+    def _learn(self, site: Site, samples: LabelledSamples) -> None:
+        """:meth:`fit` on this (fresh) model."""
         p = self.params
         ant = site.antenna_ids
         if samples.antennas != ant:
@@ -273,7 +346,6 @@ class RadioModel:
             "devices": len(set(samples.device)),
             "noise_share": [float(np.mean(labels[np.isfinite(rh[:, j]), j])) for j in range(alpha)],
         }
-        return self
 
     def save(self, path: str | Path) -> None:
         """Write the model file (msgpack layout ``rgbw.radio-model/1``, ``docs/radio.md``)."""

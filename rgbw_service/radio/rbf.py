@@ -64,11 +64,18 @@ class RbfMachine:
     def n_features(self) -> int:
         return int(self.mean.shape[0])
 
-    def decision(self, X: np.ndarray) -> np.ndarray:
-        """f(x) for each row of ``X`` (shape (n, d)): ndarray of shape (n,)."""
+    def _rows(self, X: np.ndarray) -> np.ndarray:
+        """``X`` as finite floats of shape (n, d); InputError otherwise."""
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_features:
             raise InputError(f"X: expected shape (n, {self.n_features}), got {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise InputError("X: expected finite features, got NaN or infinite values")
+        return X
+
+    def decision(self, X: np.ndarray) -> np.ndarray:
+        """f(x) for each row of ``X`` (shape (n, d)): ndarray of shape (n,)."""
+        X = self._rows(X)
         if self.support.shape[0] == 0:
             return np.full(X.shape[0], self.intercept)
         Z = (X - self.mean) / self.scale
@@ -96,9 +103,7 @@ class RbfMachine:
         -------
         ndarray of shape (n,)
         """
-        X = np.asarray(X, dtype=float)
-        if X.ndim != 2 or X.shape[1] != self.n_features:
-            raise InputError(f"X: expected shape (n, {self.n_features}), got {X.shape}")
+        X = self._rows(X)
         if self.support.shape[0] == 0:
             return np.full(X.shape[0], self.intercept)
         Z = (X - self.mean) / self.scale

@@ -89,6 +89,15 @@ class LabelledSamples:
     xy: np.ndarray
 
     def __post_init__(self) -> None:
+        for name, dtype in (("t", None), ("rss", np.float64), ("xy", np.float64)):
+            value = getattr(self, name)
+            if not isinstance(value, np.ndarray):
+                object.__setattr__(self, name, np.asarray(value, dtype=dtype))
+        if self.t.ndim != 1 or (self.t.size and self.t.dtype.kind not in "iu"):
+            raise InputError(
+                f"t: expected integer capture times (UNIX ms) of shape (n,), got "
+                f"{self.t.dtype} of shape {self.t.shape}"
+            )
         n = len(self.t)
         if self.rss.shape != (n, len(self.antennas)):
             raise InputError(
@@ -99,6 +108,10 @@ class LabelledSamples:
                 f"xy, device: expected shape ({n}, 2) and {n} ids, got {self.xy.shape} and "
                 f"{len(self.device)}"
             )
+        if np.isinf(self.rss).any():
+            raise InputError("rss: expected dBm, NaN where not heard; got infinite values")
+        if not np.all(np.isfinite(self.xy)):
+            raise InputError("xy: expected finite true positions, metres; got NaN or infinite")
 
     def __len__(self) -> int:
         return len(self.t)

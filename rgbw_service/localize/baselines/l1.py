@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rgbw_service.localize.checks import check_min_support, check_noise
 from rgbw_service.localize.dictionary import FOREGROUND_ONLY, Dictionary
 from rgbw_service.localize.observation import Observation
 from rgbw_service.localize.solvers.homotopy import positive_homotopy
@@ -11,12 +12,12 @@ from rgbw_service.localize.solvers.problem import ScaledProblem
 
 
 def _eps(obs: Observation, noise: float) -> float:
-    return float(np.sqrt(noise * obs.F.sum()))
+    return float(np.sqrt(check_noise(noise) * obs.F.sum()))
 
 
 def _restricted(dictionary: Dictionary, obs: Observation, min_support: float) -> np.ndarray:
     """Candidate positions kept (the cascade's rule, so all methods share one dictionary)."""
-    if min_support <= 0:
+    if check_min_support(min_support) == 0:
         return np.arange(dictionary.n_points)
     return dictionary.supported(obs.F.astype(float), min_support)
 
@@ -74,5 +75,5 @@ def rgbw_asp(
     kinds = (FOREGROUND_ONLY, *obs.distinct_kinds)
     W = obs.W if obs.distinct_kinds else None
     p = sub.problem(obs.F.astype(float), W, kinds)
-    x = positive_homotopy(p, target_residual=float(np.sqrt(noise * p.bb))).x
+    x = positive_homotopy(p, target_residual=float(np.sqrt(check_noise(noise) * p.bb))).x
     return _expand(dictionary, keep, x.reshape(len(kinds), sub.n_points).sum(axis=0))
