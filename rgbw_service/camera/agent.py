@@ -3,9 +3,15 @@
 The loop captures a frame, stamps it with the wall clock (UNIX ms) right after capture, updates
 the background model and publishes the mask. When the stream drops (a read fails on a live
 source) or cannot be opened, the agent releases it and reconnects with exponential back-off
-(logged). A file source ends the run at its end (or starts again with ``loop``). Counters:
-``captured``, ``published``, ``failed`` (publish errors and unreadable frames), ``learning``
-(frames used only to learn the background), ``reconnects``, ``open_failures``.
+(logged). A file source ends the run at its end (or starts again with ``loop``). The first
+frame of every opened source is checked (:meth:`ForegroundExtractor.check_frame`): frames that
+cannot give the site's mask (another aspect ratio, not an 8-bit image) end the run with an
+:class:`InputError`, as that will not get better by itself. Back-off and rate-limit waits end
+at once when the agent is stopped. Counters: ``captured``, ``published``, ``failed`` (publish
+errors and unreadable frames), ``learning`` (frames used only to learn the background),
+``reconnects``, ``open_failures``, and, with a publisher that knows (Zenoh), ``unmatched``:
+published masks that no subscriber matched (no router, no ``rgbw-serve``), which reach no one;
+the agent logs when that starts and when subscribers are back.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from rgbw_service.camera.source import FrameSource, RateLimiter, SourceFactory
 from rgbw_service.camera.subtract import ForegroundExtractor
 from rgbw_service.errors import InputError
 from rgbw_service.site.model import Site
-from rgbw_service.transport.publisher import Publisher
+from rgbw_service.transport.publisher import MatchingPublisher, Publisher
 from rgbw_service.wire import codec, keys
 
 log = logging.getLogger(__name__)
@@ -39,7 +45,8 @@ class CameraAgent:
     max_fps : cap on the capture rate (None: the source's pace; files default to their fps)
     backoff_s : (first, maximum) reconnect delays, seconds
     loop : start a file again at its end
-    clock_ms, sleep : injectable wall clock (UNIX ms) and sleep, for tests
+    clock_ms, sleep : injectable wall clock (UNIX ms) and sleep, for tests (default sleep:
+        a wait on :attr:`stop_event`, so that a stop ends a back-off at once)
     """
 
     def __init__(
@@ -54,7 +61,7 @@ class CameraAgent:
         backoff_s: tuple[float, float] = (0.5, 30.0),
         loop: bool = False,
         clock_ms: Callable[[], int] = lambda: time.time_ns() // 1_000_000,
-        sleep: Callable[[float], None] = time.sleep,
+        sleep: Callable[[float], object] | None = None,
     ) -> None:
         self.site = site
         self.camera = site.camera(camera)
@@ -73,10 +80,12 @@ class CameraAgent:
         self.backoff_s = backoff_s
         self.loop = loop
         self.clock_ms = clock_ms
-        self.sleep = sleep
         self.counters: Counter[str] = Counter()
+        self._matching = publisher if isinstance(publisher, MatchingPublisher) else None
+        self._unmatched_run = 0  # masks in a row that no subscriber matched
         self._lock = threading.Lock()
         self.stop_event = threading.Event()
+        self.sleep: Callable[[float], object] = self.stop_event.wait if sleep is None else sleep
 
     def _inc(self, key: str) -> None:
         with self._lock:
@@ -99,11 +108,34 @@ class CameraAgent:
             log.warning("camera %s: cannot open the source: %s", self.camera.id, exc)
             return None
 
+    def _note_matching(self) -> None:
+        """Count a mask no subscriber matched; log when that starts and when it ends."""
+        if self._matching is None or self._matching.matching(self.key) is not False:
+            if self._unmatched_run:
+                log.warning(
+                    "camera %s: subscribers on %s again, after %d undelivered mask(s)",
+                    self.camera.id,
+                    self.key,
+                    self._unmatched_run,
+                )
+            self._unmatched_run = 0
+            return
+        self._inc("unmatched")
+        self._unmatched_run += 1
+        if self._unmatched_run == 1:
+            log.warning(
+                "camera %s: no subscriber matches %s (router or rgbw-serve down?): "
+                "masks reach no one until one does",
+                self.camera.id,
+                self.key,
+            )
+
     def run(self, *, max_frames: int | None = None) -> Counter[str]:
         """Capture until stopped, the file ends, or ``max_frames`` were captured."""
         delay = self.backoff_s[0]
         source: FrameSource | None = None
         limiter: RateLimiter | None = None
+        first = True  # the next frame is the first of the opened source
         while not self.stop_event.is_set():
             if max_frames is not None and self.counters["captured"] >= max_frames:
                 break
@@ -118,8 +150,11 @@ class CameraAgent:
                 if fps is None and not source.is_live:
                     fps = getattr(source, "fps", None)
                 limiter = RateLimiter(fps, sleep=self.sleep)
+                first = True
             assert limiter is not None
             limiter.wait()
+            if self.stop_event.is_set():
+                break
             frame = source.read()
             t = self.clock_ms()
             if frame is None:
@@ -137,6 +172,13 @@ class CameraAgent:
                 if self.loop:  # a file at its end: from the start again
                     continue
                 break
+            if first:  # the source's frame format: refused for good when it cannot fit
+                first = False
+                try:
+                    self.extractor.check_frame(frame)
+                except InputError as exc:
+                    source.release()
+                    raise InputError(f"--source: camera {self.camera.id}: {exc}") from None
             delay = self.backoff_s[0]
             self._inc("captured")
             try:
@@ -151,6 +193,7 @@ class CameraAgent:
             try:
                 self.publisher.put(self.key, codec.encode(codec.FgFrame(t, self.camera.id, mask)))
                 self._inc("published")
+                self._note_matching()
             except Exception as exc:  # a transport error must not kill the capture loop
                 self._inc("failed")
                 log.warning("camera %s: publish failed: %s", self.camera.id, exc)

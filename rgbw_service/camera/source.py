@@ -25,12 +25,19 @@ class FrameSource(Protocol):
         ...
 
 
+def is_live_spec(spec: str) -> bool:
+    """Whether ``spec`` names a live source (a device index, a ``/dev/…`` device or a
+    ``scheme://`` stream) rather than a video file, which ends."""
+    return spec.isdigit() or spec.startswith("/dev/") or "://" in spec
+
+
 class OpenCVSource:
-    """An ``cv2.VideoCapture`` on a file path, a stream URL or a device index.
+    """An ``cv2.VideoCapture`` on a file path, a stream URL or a device.
 
     Parameters
     ----------
-    spec : ``"path/to/video.avi"``, ``"rtsp://…"``, ``"http://…"`` or ``"0"`` (a device index)
+    spec : ``"path/to/video.avi"``, ``"rtsp://…"``, ``"http://…"``, ``"0"`` (a device index) or
+        ``"/dev/video0"``
     """
 
     def __init__(self, spec: str) -> None:
@@ -39,7 +46,7 @@ class OpenCVSource:
         self._cap = cv2.VideoCapture(target)
         if not self._cap.isOpened():
             raise InputError(f"--source: OpenCV cannot open {spec!r}")
-        self._live = not isinstance(target, str) or "://" in spec
+        self._live = is_live_spec(spec)
         fps = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
         self.fps = fps if fps > 0 else None
 
@@ -70,7 +77,7 @@ class RateLimiter:
         max_fps: float | None,
         *,
         clock: Callable[[], float] = time.monotonic,
-        sleep: Callable[[float], None] = time.sleep,
+        sleep: Callable[[float], object] = time.sleep,
     ) -> None:
         if max_fps is not None and not max_fps > 0:
             raise InputError(f"--max-fps: expected a positive rate, got {max_fps}")

@@ -70,15 +70,46 @@ class ForegroundExtractor:
         """Whether the learning period is still running."""
         return self.frames_seen_ < self.learning_frames
 
-    def apply(self, frame: np.ndarray) -> np.ndarray | None:
-        """Update the model with an RGB/BGR frame (h, w, 3) uint8; return the mask or None.
+    def check_frame(self, frame: np.ndarray) -> np.ndarray:
+        """The frame as a BGR uint8 image of shape (h, w, 3), or InputError saying why not.
 
-        Returns a bool ndarray of shape (out_height, out_width), or None during learning.
+        Grayscale (h, w) or (h, w, 1) and BGRA (h, w, 4) frames are converted. A frame whose
+        aspect ratio is not the mask's (``out_size``, up to a pixel of rounding) is refused:
+        resized, its mask would not line up with the camera's ``P``.
         """
-        if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+        channels = frame.shape[2] if frame.ndim == 3 else 1
+        if (
+            frame.dtype != np.uint8
+            or frame.ndim not in (2, 3)
+            or channels not in (1, 3, 4)
+            or 0 in frame.shape[:2]
+        ):
             raise InputError(
-                f"frame: expected a uint8 image of shape (h, w, 3), got {frame.dtype} {frame.shape}"
+                f"frame: expected a uint8 image of shape (h, w, 3), (h, w, 4) or (h, w), "
+                f"got {frame.dtype} {frame.shape}"
             )
+        h, w = frame.shape[:2]
+        out_w, out_h = self.out_size
+        # the mask width that this frame's aspect ratio gives at the mask height
+        if abs(out_w - out_h * w / h) > max(1.0, 0.01 * out_w):
+            raise InputError(
+                f"frame: {w}×{h} pixels (aspect {w / h:.2f}) cannot give the site's "
+                f"{out_w}×{out_h} mask (aspect {out_w / out_h:.2f}) without distorting it"
+            )
+        if frame.ndim == 2 or frame.shape[2] == 1:
+            return cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+        if frame.shape[2] == 4:
+            return cv2.cvtColor(frame, cv2.COLOR_BGRA2BGR)
+        return frame
+
+    def apply(self, frame: np.ndarray) -> np.ndarray | None:
+        """Update the model with a frame; return the mask or None.
+
+        ``frame`` is a uint8 BGR (h, w, 3), BGRA (h, w, 4) or grayscale (h, w) image of the
+        mask's aspect ratio (see :meth:`check_frame`). Returns a bool ndarray of shape
+        (out_height, out_width), or None during learning.
+        """
+        frame = self.check_frame(frame)
         learning = self.learning
         rate = 1.0 / max(self.learning_frames, 1) if learning else self.learning_rate
         raw = self.model_.apply(frame, learningRate=rate)

@@ -1,5 +1,8 @@
 """``rgbw camera --site SITE --camera ID --source FILE|rtsp://…|INDEX``: the camera agent.
 
+A video file is opened and its first frame checked before the Zenoh session is opened: a file
+that is missing or that OpenCV cannot read, or frames that cannot give the site's mask, exit
+with code 2. A live source that cannot be opened is retried (see :mod:`rgbw_service.camera.agent`).
 When the run ends before a mask was published because every frame went to the background
 learning (a file no longer than ``--learning-frames``), the command says so on stderr.
 """
@@ -14,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from rgbw_service.camera.agent import CameraAgent
-from rgbw_service.camera.source import open_source
+from rgbw_service.camera.source import is_live_spec, open_source
 from rgbw_service.camera.subtract import ForegroundExtractor
 from rgbw_service.errors import InputError
 from rgbw_service.site.model import load_site
@@ -52,6 +55,31 @@ def check_arguments(args: argparse.Namespace) -> None:
         )
     if args.max_fps is not None and not args.max_fps > 0:
         raise InputError(f"--max-fps: expected a positive rate, got {args.max_fps:g}")
+    if is_live_spec(args.source):
+        if args.loop:
+            raise InputError(
+                f"--loop: applies to a video file only; --source {args.source!r} is a live source"
+            )
+    elif not Path(args.source).is_file():
+        raise InputError(
+            "--source: expected a video file, an rtsp://… or http://… URL, a device index or "
+            f"/dev/… device, got {args.source!r}: no such file"
+        )
+
+
+def check_file_source(spec: str, extractor: ForegroundExtractor, camera: str) -> None:
+    """Open a video file and check its first frame (InputError naming ``--source``)."""
+    source = open_source(spec)
+    try:
+        frame = source.read()
+        if frame is None:
+            raise InputError(f"--source: {spec!r}: OpenCV opened it but read no frame")
+        try:
+            extractor.check_frame(frame)
+        except InputError as exc:
+            raise InputError(f"--source: camera {camera}: {exc}") from None
+    finally:
+        source.release()
 
 
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
@@ -61,6 +89,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     extractor = ForegroundExtractor(
         out_size=(cam.width, cam.height), method=args.method, learning_frames=args.learning_frames
     )
+    if not is_live_spec(args.source):
+        check_file_source(args.source, extractor, cam.id)
     with open_session(build_config(settings_from_args(args))) as session:
         publisher = ZenohPublisher(session)
         agent = CameraAgent(
@@ -94,7 +124,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         publisher.close()
     print(
         f"camera {cam.id}: captured {counters['captured']}, published {counters['published']}, "
-        f"failed {counters['failed']}, reconnects {counters['reconnects']}"
+        f"failed {counters['failed']}, reconnects {counters['reconnects']}, "
+        f"unmatched {counters['unmatched']}"
     )
     if counters["learning"] and not counters["published"]:
         ended = "stopped" if agent.stop_event.is_set() else "the source ended"

@@ -5,7 +5,9 @@
   stream of new device ids cannot grow it without limit) and puts the bytes with encoding
   ``application/msgpack``. Its congestion control defaults to ``BLOCK`` and reliability to
   ``RELIABLE``: a payload handed to it is not dropped locally when the link is busy; the put
-  waits instead, so callers on an event loop should call it from a worker thread.
+  waits instead, so callers on an event loop should call it from a worker thread. It also tells
+  whether any subscriber matches a key (:class:`MatchingPublisher`): a put that none matches
+  (no router, no subscriber) reaches no one.
 
 Both are safe to call from several threads.
 """
@@ -20,7 +22,7 @@ from typing import Protocol, runtime_checkable
 import zenoh
 
 from rgbw_service.errors import InputError
-from rgbw_service.transport._compat import undeclare
+from rgbw_service.transport._compat import is_matching, undeclare
 from rgbw_service.transport.encoding import msgpack_encoding
 
 
@@ -34,6 +36,15 @@ class Publisher(Protocol):
 
     def close(self) -> None:
         """Release what the publisher declared (idempotent)."""
+        ...
+
+
+@runtime_checkable
+class MatchingPublisher(Publisher, Protocol):
+    """A :class:`Publisher` that can tell whether anyone subscribes to a key."""
+
+    def matching(self, key: str) -> bool | None:
+        """Whether a subscriber matches ``key`` now; None before the first put on ``key``."""
         ...
 
 
@@ -107,6 +118,12 @@ class ZenohPublisher:
 
     def put(self, key: str, payload: bytes) -> None:
         self._publisher(key).put(payload)
+
+    def matching(self, key: str) -> bool | None:
+        """Whether a subscriber matches ``key`` (Zenoh's matching status, about 1 µs)."""
+        with self._lock:
+            pub = self._pubs.get(key)
+        return None if pub is None else is_matching(pub)
 
     @property
     def keys(self) -> tuple[str, ...]:

@@ -25,6 +25,10 @@ from rgbw_service.wire.keys import check_chunk
 
 RSS_MIN_DBM = -120.0
 RSS_MAX_DBM = 0.0
+T_MAX = 2**64 - 1
+"""The largest ``t`` msgpack can carry (uint64)."""
+MAX_MASK_SIDE = 8192
+"""The largest ``width`` or ``height`` of a mask payload, pixels."""
 
 
 @dataclass(frozen=True)
@@ -57,14 +61,26 @@ Message = FgFrame | RssSample
 
 
 # -- encoding ---------------------------------------------------------------------------------
+def _t_of(t: int) -> int:
+    # refuse what the decoder would refuse, rather than write it (or fail inside msgpack)
+    if isinstance(t, bool) or not 0 <= int(t) <= T_MAX:
+        raise PayloadError(f"t: expected UNIX ms, an integer in [0, 2**64 - 1], got {t!r}")
+    return int(t)
+
+
 def fg_payload(frame: FgFrame) -> dict[str, Any]:
-    """The msgpack map of a foreground frame."""
+    """The msgpack map of a foreground frame; PayloadError for what :func:`decode_fg` refuses."""
     m = np.asarray(frame.mask, dtype=bool)
     if m.ndim != 2:
         raise PayloadError(f"mask: expected a 2-D boolean array, got shape {m.shape}")
+    if not (1 <= m.shape[0] <= MAX_MASK_SIDE and 1 <= m.shape[1] <= MAX_MASK_SIDE):
+        raise PayloadError(
+            f"mask: expected 1 to {MAX_MASK_SIDE} pixels on each side, "
+            f"got {m.shape[1]}×{m.shape[0]}"
+        )
     return {
-        "t": int(frame.t),
-        "camera": frame.camera,
+        "t": _t_of(frame.t),
+        "camera": check_chunk(frame.camera, "camera"),
         "width": int(m.shape[1]),
         "height": int(m.shape[0]),
         "mask": np.packbits(m.ravel(), bitorder="big").tobytes(),
@@ -72,10 +88,12 @@ def fg_payload(frame: FgFrame) -> dict[str, Any]:
 
 
 def rss_payload(sample: RssSample) -> dict[str, Any]:
-    """The msgpack map of an RSS sample."""
+    """The msgpack map of an RSS sample; PayloadError for what :func:`decode_rss` refuses."""
+    if not sample.rss:
+        raise PayloadError("rss: expected at least one antenna, got an empty map")
     return {
-        "t": int(sample.t),
-        "device": sample.device,
+        "t": _t_of(sample.t),
+        "device": check_chunk(sample.device, "device"),
         "rss": {str(k): float(v) for k, v in sample.rss.items()},
     }
 
@@ -100,8 +118,9 @@ def unpack(data: bytes) -> Any:
     """Decode msgpack bytes, raising PayloadError for anything that is not one msgpack object."""
     try:
         return msgpack.unpackb(data, raw=False, strict_map_key=False)
-    except (ValueError, msgpack.ExtraData, msgpack.FormatError, msgpack.StackError) as exc:
-        raise PayloadError(f"payload: not a msgpack object ({exc})") from None
+    except (ValueError, TypeError, OverflowError, msgpack.UnpackException) as exc:
+        # TypeError: a map key that is itself a map or an array ("unhashable type")
+        raise PayloadError(f"payload: not a msgpack object ({exc or type(exc).__name__})") from None
 
 
 def _int_field(p: Mapping[str, Any], name: str, *, lo: int = 0) -> int:
@@ -136,8 +155,10 @@ def decode_fg(payload: Any) -> FgFrame:
     camera = _str_field(p, "camera")
     width = _int_field(p, "width", lo=1)
     height = _int_field(p, "height", lo=1)
-    if width > 8192 or height > 8192:
-        raise PayloadError(f"width, height: at most 8192 pixels each, got {width}×{height}")
+    if width > MAX_MASK_SIDE or height > MAX_MASK_SIDE:
+        raise PayloadError(
+            f"width, height: at most {MAX_MASK_SIDE} pixels each, got {width}×{height}"
+        )
     if "mask" not in p:
         raise PayloadError("mask: field required")
     raw = p["mask"]
@@ -296,7 +317,7 @@ def _person(p: Any, where: str) -> PersonOut:
             error_m=float(p.get("error_m", float("nan"))),
             device_confidence=None if dc is None else float(dc),
         )
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:  # int(inf): OverflowError
         raise PayloadError(f"{where}: {exc}") from None
 
 

@@ -14,12 +14,13 @@ from dataclasses import dataclass
 from rgbw_service.errors import PayloadError
 
 ROOT = "rgbw"
-_CHUNK = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.:\-]*$")
+_CHUNK = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.:\-]*")
 
 
 def check_chunk(value: str, what: str) -> str:
     """Return ``value`` if it can be one chunk of a key expression, else raise PayloadError."""
-    if not isinstance(value, str) or not _CHUNK.match(value):
+    # fullmatch: ``$`` would also match before a trailing newline ("dev\n")
+    if not isinstance(value, str) or not _CHUNK.fullmatch(value):
         raise PayloadError(
             f"{what}: expected a key-expression chunk of letters, digits and '_.:-' "
             f"(no '/', '*', '?', '#', '$', not starting with '.', ':', '-' or '@'), got {value!r}"

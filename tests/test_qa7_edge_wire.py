@@ -1,0 +1,98 @@
+"""The wire contract as a third-party publisher meets it: refusals are PayloadErrors, counted."""
+
+from __future__ import annotations
+
+import math
+
+import msgpack
+import numpy as np
+import pytest
+
+from rgbw_service.errors import PayloadError
+from rgbw_service.serve.service import Service
+from rgbw_service.site.default import default_site
+from rgbw_service.stream.frames import FrameBundle
+from rgbw_service.transport.publisher import MemoryPublisher
+from rgbw_service.wire import FgFrame, RssSample, codec, decode_fg, decode_rss, encode, keys
+from rgbw_service.wire.codec import PersonOut
+
+T = 1_750_000_000_000
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        b"\x81\x80\x00",  # {{}: 0}: a map key that is a map
+        b"\x81\x90\x00",  # {[]: 0}
+        msgpack.packb({"t": 1, "device": "d", "rss": {"A1": -50.0}, (1, 2): 3}),
+    ],
+    ids=["map-key", "array-key", "array-key-among-fields"],
+)
+def test_unhashable_map_keys_are_payload_errors(data: bytes) -> None:
+    with pytest.raises(PayloadError, match=r"^payload: not a msgpack object \(.+\)"):
+        decode_rss(data)
+
+
+class _NoEngine:
+    def process(self, frame: FrameBundle) -> list[PersonOut]:
+        return []
+
+
+def test_the_service_counts_an_unhashable_key_and_keeps_going() -> None:
+    svc = Service(default_site(), _NoEngine(), MemoryPublisher(), clock_ms=lambda: T)
+    svc.submit(keys.rss("lab", "d1"), b"\x81\x80\x00")
+    svc.submit(keys.rss("lab", "d1"), encode(RssSample(T, "d1", {"A1": -60.0})))
+    assert svc.ingest_step(timeout=0) == 2
+    assert svc.counters["invalid"] == 1 and svc.counters["invalid:payload"] == 1
+    assert svc.counters["rss_received"] == 1
+
+
+@pytest.mark.parametrize("ident", ["dev\n", "cam0\n", "a\nb", "tél", ""])
+def test_chunks_are_whole_strings_of_the_documented_characters(ident: str) -> None:
+    with pytest.raises(PayloadError, match="device: expected a key-expression chunk"):
+        keys.check_chunk(ident, "device")
+    with pytest.raises(PayloadError, match="device"):
+        keys.parse_input(f"rgbw/lab/rss/{ident}")
+    with pytest.raises(PayloadError, match="device"):
+        decode_rss({"t": 1, "device": ident, "rss": {"A1": -50.0}})
+
+
+@pytest.mark.parametrize(
+    ("msg", "field"),
+    [
+        (FgFrame(-1, "cam0", np.zeros((2, 2), bool)), "t"),
+        (FgFrame(2**64, "cam0", np.zeros((2, 2), bool)), "t"),
+        (FgFrame(1, "cam0", np.zeros((0, 4), bool)), "mask"),
+        (FgFrame(1, "cam0", np.zeros((8193, 1), bool)), "mask"),
+        (FgFrame(1, "cam/0", np.zeros((1, 1), bool)), "camera"),
+        (RssSample(1, "tél", {"A1": -50.0}), "device"),
+        (RssSample(1, "d", {}), "rss"),
+    ],
+    ids=["t-neg", "t-huge", "empty-mask", "too-wide", "camera", "device", "no-rss"],
+)
+def test_encoders_refuse_what_decoders_refuse(msg: codec.Message, field: str) -> None:
+    with pytest.raises(PayloadError, match=f"^{field}: "):
+        encode(msg)
+
+
+def test_edge_values_round_trip() -> None:
+    big = np.zeros((codec.MAX_MASK_SIDE, codec.MAX_MASK_SIDE), bool)
+    big[-1, -1] = True
+    back = decode_fg(encode(FgFrame(codec.T_MAX, "cam0", big)))
+    assert back.t == 2**64 - 1 and back.mask.shape == big.shape and back.mask.sum() == 1
+    one = decode_fg(encode(FgFrame(0, "c", np.ones((1, 1), bool))))
+    assert one.t == 0 and one.mask.tolist() == [[True]]
+    s = decode_rss(encode(RssSample(T, "a4:5e:60:0d:12:9f", {"A1": math.nan, "A2": -200.0})))
+    assert math.isnan(s.rss["A1"]) and s.rss["A2"] == -200.0
+    clean, bad = codec.split_rss_values(s)
+    assert clean is None and [a for a, _ in bad] == ["A1", "A2"]
+
+
+@pytest.mark.parametrize("track", [math.inf, -math.inf, math.nan])
+def test_output_decoders_refuse_non_finite_tracks(track: float) -> None:
+    with pytest.raises(PayloadError, match=r"people\.0"):
+        codec.decode_occupancy(
+            {"t": 1, "published": 2, "people": [{"x": 1, "y": 2, "track": track}]}
+        )
+    with pytest.raises(PayloadError, match="identity"):
+        codec.decode_identity({"t": 1, "published": 2, "x": 1, "y": 2, "track": track})
