@@ -19,14 +19,14 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import zenoh
 
 from rgbw_service.errors import InputError
 from rgbw_service.recording.reader import Recording
 from rgbw_service.serve.replay import ReplayStats, first_record, replay, retime_offset
-from rgbw_service.transport._compat import undeclare
+from rgbw_service.transport._compat import is_matching, undeclare
 from rgbw_service.transport.publisher import ZenohPublisher
 from rgbw_service.transport.zenoh_config import (
     add_zenoh_arguments,
@@ -87,8 +87,7 @@ def wait_for_subscribers(
     probe = session.declare_publisher(key)
     try:
         deadline = time.monotonic() + timeout_s
-        # the stubs type matching_status as bool; it is a MatchingStatus
-        while not cast(Any, probe).matching_status.matching:
+        while not is_matching(probe):
             if stop.is_set() or time.monotonic() >= deadline:
                 return False
             stop.wait(0.01)
