@@ -244,6 +244,13 @@ def test_localization_refuses_detector(oracle: Path, capsys: pytest.CaptureFixtu
     assert "--detector: not applicable to --task localization" in capsys.readouterr().err
 
 
+def test_localization_refuses_a_model_the_method_ignores(
+    oracle: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(_eval(oracle, "--model", "m.json")) == 2
+    assert "--model: method 'test-oracle' uses no radio model" in capsys.readouterr().err
+
+
 # -- 5. the right flag is named ---------------------------------------------------------------
 def test_unknown_detector_names_detector(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]

@@ -120,7 +120,12 @@ def _check_args(args: argparse.Namespace) -> None:
 
         check_detector(args.detector or "cascade")
         return
-    registry.get(args.method)  # an unknown --method is refused before the recording is read
+    info = registry.get(args.method)  # an unknown --method is refused before reading
+    if args.model is not None and not info.needs_model and args.tracked is None:
+        raise InputError(
+            f"--model: method {args.method!r} uses no radio model (it would be ignored); "
+            "leave it out, or add --tracked to score identity with it"
+        )
     if args.detector is not None:
         raise InputError("--detector: not applicable to --task localization (identity task only)")
     if args.tracked is not None and args.model is None:
