@@ -244,11 +244,14 @@ def test_localization_refuses_detector(oracle: Path, capsys: pytest.CaptureFixtu
     assert "--detector: not applicable to --task localization" in capsys.readouterr().err
 
 
-def test_localization_refuses_a_model_the_method_ignores(
+def test_localization_warns_of_a_model_the_method_does_not_use(
     oracle: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(_eval(oracle, "--model", "m.json")) == 2
-    assert "--model: method 'test-oracle' uses no radio model" in capsys.readouterr().err
+    assert main(_eval(oracle, "--model", "m.json", "--json")) == 0
+    err = capsys.readouterr().err
+    assert "warning: --model: method 'test-oracle' uses no radio model" in err
+    assert main(_eval(oracle, "--json")) == 0
+    assert "--model" not in capsys.readouterr().err
 
 
 # -- 5. the right flag is named ---------------------------------------------------------------

@@ -122,9 +122,11 @@ def _check_args(args: argparse.Namespace) -> None:
         return
     info = registry.get(args.method)  # an unknown --method is refused before reading
     if args.model is not None and not info.needs_model and args.tracked is None:
-        raise InputError(
-            f"--model: method {args.method!r} uses no radio model (it would be ignored); "
-            "leave it out, or add --tracked to score identity with it"
+        # a warning, not a refusal: one command line looped over every method stays valid
+        print(
+            f"rgbw eval: warning: --model: method {args.method!r} uses no radio model; "
+            "the model is not used (only --tracked would use it, for identity)",
+            file=sys.stderr,
         )
     if args.detector is not None:
         raise InputError("--detector: not applicable to --task localization (identity task only)")
