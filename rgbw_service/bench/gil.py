@@ -23,7 +23,7 @@ import zenoh
 
 from rgbw_service.bench.machine import machine_info, machine_line
 from rgbw_service.cli import plugins
-from rgbw_service.transport import build_config, free_port, loopback_settings
+from rgbw_service.transport import build_config, free_port, loopback_settings, open_session
 from rgbw_service.transport._compat import undeclare
 
 
@@ -51,8 +51,8 @@ def _hops(seconds: float, rate_hz: float) -> list[float]:
     port = free_port()
     lat: list[float] = []
     with (
-        zenoh.open(build_config(loopback_settings(listen=port))) as a,
-        zenoh.open(build_config(loopback_settings(connect=[port]))) as b,
+        open_session(build_config(loopback_settings(listen=port))) as a,
+        open_session(build_config(loopback_settings(connect=[port]))) as b,
     ):
         sent: dict[int, int] = {}
 

@@ -32,7 +32,7 @@ import zenoh
 from rgbw_service.bench.machine import machine_info, machine_line, rss_mb
 from rgbw_service.cli import plugins
 from rgbw_service.recording.reader import Recording
-from rgbw_service.transport import ZenohSettings, build_config, free_port
+from rgbw_service.transport import ZenohSettings, build_config, free_port, open_session
 from rgbw_service.transport._compat import undeclare
 from rgbw_service.wire import codec, keys
 
@@ -291,8 +291,8 @@ def run_latency(
     load_start = os.getloadavg()
     try:
         with (
-            zenoh.open(build_config(_settings(p_src, []))) as src,
-            zenoh.open(build_config(_settings(p_con, [p_src]))) as con,
+            open_session(build_config(_settings(p_src, []))) as src,
+            open_session(build_config(_settings(p_con, [p_src]))) as con,
         ):
 
             def on_fg(s: zenoh.Sample) -> None:

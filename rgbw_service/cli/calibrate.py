@@ -13,7 +13,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from rgbw_service.cli.paths import check_file_to_write
+from rgbw_service.cli.paths import check_out
 from rgbw_service.errors import InputError
 from rgbw_service.radio.model import ModelParams, fit_model
 from rgbw_service.radio.samples import labelled_samples
@@ -28,6 +28,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("recording", type=Path, help="calibration recording (rgbw.recording/1)")
     p.add_argument("-o", "--output", type=Path, required=True, help="model file to write")
+    p.add_argument("--force", action="store_true", help="overwrite -o if it exists")
     p.add_argument("--lags", type=int, default=ModelParams.lags, help="time steps of Eq. 4")
     p.add_argument(
         "--window-ms", type=int, default=ModelParams.window_ms, help="max age of a lag, ms"
@@ -43,14 +44,15 @@ def register(sub: Any) -> None:
 
 
 def check_args(args: argparse.Namespace) -> None:
-    """Refuse bad flags and an output that cannot be written, before the fit."""
+    """Refuse bad flags and an output that cannot be written (or exists, unless ``--force``),
+    before the fit."""
     if args.lags < 1:
         raise InputError(f"--lags: expected a number of time steps ≥ 1, got {args.lags}")
     if args.window_ms <= 0:
         raise InputError(f"--window-ms: expected a positive number of ms, got {args.window_ms}")
     if args.seed < 0:
         raise InputError(f"--seed: expected an integer ≥ 0, got {args.seed}")
-    check_file_to_write(args.output, "--output", "a model file")
+    check_out(args.output, force=args.force, flag="--output", what="a model file")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -17,8 +17,9 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
+from pydantic import ValidationError
 
-from rgbw_service.cli.paths import check_file_to_write
+from rgbw_service.cli.paths import check_out
 from rgbw_service.errors import InputError
 from rgbw_service.site import ground_coverage, load_site, parse_site
 from rgbw_service.site.calibrate import (
@@ -28,7 +29,7 @@ from rgbw_service.site.calibrate import (
     rescale_P,
 )
 from rgbw_service.site.camera import camera_center
-from rgbw_service.site.model import KEY_CHUNK_RULE, is_key_chunk
+from rgbw_service.site.model import KEY_CHUNK_RULE, Ground, Site, is_key_chunk
 from rgbw_service.site.setup import (
     AntennaSpec,
     CameraSpec,
@@ -189,12 +190,42 @@ def _ask(
             print(f"  {exc}", file=sys.stderr)
 
 
+CAMERA_FLAGS = ("camera_at", "camera_height", "camera_tilt", "camera_hfov", "camera_yaw", "mask")
+"""The flags (``Namespace`` names) of ``site init``'s camera: a blind camera is asked again."""
+
+
+def grid_problem(area: tuple[float, float, float, float], step: float) -> str | None:
+    """Why ``step`` cannot grid ``area`` (the site model's rule: each side a whole number of
+    steps, at most 4 000 000 points), or None."""
+    x0, y0, x1, y1 = area
+    try:
+        Ground(x_min=x0, x_max=x1, y_min=y0, y_max=y1, step=step)
+    except ValidationError as exc:
+        reason = exc.errors(include_url=False)[0]["msg"].removeprefix("Value error, ")
+        return f"--step: {reason} (expected a step that grids the area {x0:g},{y0:g},{x1:g},{y1:g})"
+    return None
+
+
+def blind_camera(site: Site) -> str | None:
+    """Why ``site init`` refuses the site's camera (it sees none of the ground), or None."""
+    cam = site.camera()
+    if ground_coverage(cam, site.ground) > 0.0:
+        return None
+    return (
+        f"camera {cam.id} sees none of the ground area (check --camera-at, --camera-yaw, "
+        "--camera-tilt, --camera-hfov and --camera-height)"
+    )
+
+
 def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = input) -> SiteSpec:
     """The :class:`SiteSpec` of ``site init``'s flags, asking for what is missing on a TTY.
 
-    Every value is checked when it is given or answered; InputError names its flag.
+    Every value is checked when it is given or answered; InputError names its flag. An
+    answered step that does not grid the area is asked again at once. A camera that sees
+    none of the ground is refused unless ``--force`` as soon as it is known, before the
+    antennas; on a terminal its questions (those without a flag) are asked again, with the
+    last answers as defaults.
     """
-    d_cam = CameraSpec()
 
     def value(
         name: str,
@@ -218,33 +249,54 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
 
     site = value("site", "site id (letters, digits, '_.:-')", REQUIRED, parse_site_id)
     area = value("area", "ground area x_min,y_min,x_max,y_max (m)", REQUIRED, parse_area)
-    step = value("step", "grid step (m)", 0.1, parse_step)
-    at = value(
-        "camera_at",
-        "camera position x,y (m)",
-        (area[0], area[1]),
-        parse_xy,
-        f"{area[0]:g},{area[1]:g}",
-    )
-    height = value(
-        "camera_height", "camera height above the ground (m)", d_cam.height, parse_height
-    )
-    tilt = value("camera_tilt", "camera tilt below the horizon (deg)", d_cam.tilt_deg, parse_tilt)
-    hfov = value("camera_hfov", "camera horizontal field of view (deg)", d_cam.hfov_deg, parse_hfov)
-    yaw = value(
-        "camera_yaw",
-        "camera heading, deg from +x (empty: towards the centre)",
-        None,
-        parse_yaw,
-        "centre",
-    )
-    mask = value(
-        "mask",
-        "mask size WIDTHxHEIGHT (px)",
-        (d_cam.width, d_cam.height_px),
-        parse_size,
-        f"{d_cam.width}x{d_cam.height_px}",
-    )
+    while True:
+        step = value("step", "grid step (m)", 0.1, parse_step)
+        problem = grid_problem(area, step)
+        if problem is None or not interactive or ns.step is not None:
+            break  # a --step flag that does not fit is refused by parse_site, naming the field
+        print(f"  {problem}; asking again", file=sys.stderr)
+    camera = CameraSpec(x=area[0], y=area[1])  # then the last answers, when asked again
+    while True:
+        at = value(
+            "camera_at",
+            "camera position x,y (m)",
+            (camera.x, camera.y),
+            parse_xy,
+            f"{camera.x:g},{camera.y:g}",
+        )
+        height = value(
+            "camera_height", "camera height above the ground (m)", camera.height, parse_height
+        )
+        tilt = value(
+            "camera_tilt", "camera tilt below the horizon (deg)", camera.tilt_deg, parse_tilt
+        )
+        hfov = value(
+            "camera_hfov", "camera horizontal field of view (deg)", camera.hfov_deg, parse_hfov
+        )
+        yaw = value(
+            "camera_yaw",
+            "camera heading, deg from +x (empty: towards the centre)",
+            camera.yaw_deg,
+            parse_yaw,
+            "centre" if camera.yaw_deg is None else f"{camera.yaw_deg:g}",
+        )
+        mask = value(
+            "mask",
+            "mask size WIDTHxHEIGHT (px)",
+            (camera.width, camera.height_px),
+            parse_size,
+            f"{camera.width}x{camera.height_px}",
+        )
+        camera = CameraSpec(
+            x=at[0], y=at[1], height=height, yaw_deg=yaw, tilt_deg=tilt, hfov_deg=hfov,
+            width=mask[0], height_px=mask[1],
+        )  # fmt: skip
+        blind = blind_camera(starter_site(SiteSpec(site=site, area=area, step=step, camera=camera)))
+        if blind is None or ns.force:  # run_init warns about a blind camera written with --force
+            break
+        if not interactive or all(getattr(ns, name) is not None for name in CAMERA_FLAGS):
+            raise InputError(f"{blind}; pass --force to write the site anyway")
+        print(f"  {blind}; asking the camera's questions again", file=sys.stderr)
     # --rss0 and --beta are checked even without antennas: a bad value is never dropped silently
     rss0 = parse_rss0(ns.rss0) if ns.rss0 is not None else AntennaSpec.rss0
     beta = parse_beta(ns.beta) if ns.beta is not None else AntennaSpec.beta
@@ -260,22 +312,10 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
     else:
         antennas = ()
     antennas = tuple(replace(a, rss0=rss0, beta=beta) for a in antennas)
-    camera = CameraSpec(
-        x=at[0], y=at[1], height=height, yaw_deg=yaw, tilt_deg=tilt, hfov_deg=hfov,
-        width=mask[0], height_px=mask[1],
-    )  # fmt: skip
     return SiteSpec(site=site, area=area, step=step, camera=camera, antennas=antennas)
 
 
 # -- output files ---------------------------------------------------------------------------
-def check_out(path: str, *, force: bool, flag: str = "--out") -> Path:
-    """``path`` as a file to write: its directory exists, and it is new unless ``force``."""
-    out = check_file_to_write(Path(path), flag)
-    if out.exists() and not force:
-        raise InputError(f"{flag} {out}: the file exists; pass --force to overwrite it")
-    return out
-
-
 def _write(out: Path, text: str, flag: str = "--out") -> None:
     try:
         out.write_text(text, encoding="utf-8")
@@ -286,15 +326,10 @@ def _write(out: Path, text: str, flag: str = "--out") -> None:
 # -- commands ---------------------------------------------------------------------------------
 def run_init(ns: argparse.Namespace) -> int:
     out = check_out(ns.out, force=ns.force)  # before any question is asked
+    # refuses a blind camera unless --force, as soon as the camera is known
     site = starter_site(spec_from_args(ns, interactive=sys.stdin.isatty()))
-    cam = site.camera()
-    if ground_coverage(cam, site.ground) == 0.0:
-        blind = (
-            f"camera {cam.id} sees none of the ground area (check --camera-at, --camera-yaw, "
-            "--camera-tilt, --camera-hfov and --camera-height)"
-        )
-        if not ns.force:
-            raise InputError(f"{blind}; pass --force to write the site anyway")
+    blind = blind_camera(site)
+    if blind is not None:
         print(f"warning: {blind}", file=sys.stderr)
     text = site.to_json()
     parse_site(json.loads(text), source=str(out))  # what is written loads back

@@ -32,7 +32,7 @@ from rgbw_service.serve.node import ServeNode
 from rgbw_service.serve.replay import replay, retime_offset
 from rgbw_service.serve.service import Service
 from rgbw_service.stream.frames import FrameBundle
-from rgbw_service.transport import ZenohPublisher, build_config, loopback_settings
+from rgbw_service.transport import ZenohPublisher, build_config, loopback_settings, open_session
 from rgbw_service.transport._compat import undeclare
 from rgbw_service.wire import codec, keys
 from rgbw_service.wire.codec import PersonOut
@@ -104,7 +104,7 @@ def run_demo(
         f"4/4 live: replaying onto Zenoh (in-process peer on {settings.listen[0]}), "
         f"rgbw-serve with {method} + tracking + identity"
     )
-    with zenoh.open(build_config(settings)) as session:
+    with open_session(build_config(settings)) as session:
         publisher = ZenohPublisher(session)
         service = Service(site, engine, publisher, on_output=on_output)
 

@@ -1,7 +1,7 @@
 """The embedded default site: an 8 × 8 m lab, one mounted camera, four antennas at the corners.
 
 Used by ``make demo``, the simulator's presets and the benchmarks, so that nothing needs a site
-file to get started. ``rgbw site init`` (later) writes files of the same shape.
+file to get started. ``rgbw site init`` writes files of the same shape.
 """
 
 from __future__ import annotations

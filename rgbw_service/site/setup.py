@@ -110,7 +110,7 @@ def describe(site: Site) -> str:
         f"grid {grid.nx} × {grid.ny} cells of {g.step:g} m",
     ]
     for cam in site.cameras:
-        c = camera_center(cam.matrix)
+        c = np.round(camera_center(cam.matrix), 2) + 0.0  # + 0.0: no "-0.00" for a rounding error
         lines.append(
             f"camera {cam.id}: {cam.width}×{cam.height} px at ({c[0]:.2f}, {c[1]:.2f}, "
             f"{c[2]:.2f}) m, sees {100 * ground_coverage(cam, g):.0f}% of the ground"
