@@ -77,6 +77,13 @@ def test_key_chunk_error_shows_the_value_once() -> None:
     assert str(err.value).count("'a/b'") == 1
 
 
+@pytest.mark.parametrize("path", ["site", "cameras.0.id", "antennas.0.id"])
+def test_an_id_with_a_trailing_newline_is_refused(path: str) -> None:
+    """"lab\\n" (read from a file with its newline) is not a key chunk, as on the wire."""
+    with pytest.raises(SiteError, match="key-expression chunk"):
+        parse_site(_set(_good(), path, "lab\n"), source="x.json")
+
+
 def test_no_cameras() -> None:
     with pytest.raises(SiteError, match="cameras: at least one camera is needed"):
         parse_site(_set(_good(), "cameras", []), source="x.json")

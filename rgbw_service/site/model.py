@@ -12,7 +12,6 @@ rejected with the field's path and the reason (:class:`rgbw_service.errors.SiteE
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -30,14 +29,12 @@ from pydantic import (
 )
 
 from rgbw_service.errors import SiteError, format_validation_error
+from rgbw_service.wire.keys import is_chunk
 
 SCHEMA = "rgbw.site/1"
 
 # A chunk of a Zenoh key expression: no '/', no wildcards or reserved characters, not empty,
 # and not starting with '@' (which '**' does not match).
-_CHUNK = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.:\-]*$")
-
-
 KEY_CHUNK_RULE = (
     "a non-empty key-expression chunk of letters, digits and '_.:-' "
     "(not starting with '.', ':' or '-')"
@@ -46,8 +43,9 @@ KEY_CHUNK_RULE = (
 
 
 def is_key_chunk(value: str) -> bool:
-    """Whether ``value`` can be a site, camera or antenna id (one key-expression chunk)."""
-    return bool(_CHUNK.match(value))
+    """Whether ``value`` can be a site, camera or antenna id (one key-expression chunk,
+    :func:`rgbw_service.wire.keys.is_chunk`: "cam0\\n" is not one)."""
+    return is_chunk(value)
 
 
 def _key_chunk(value: str) -> str:

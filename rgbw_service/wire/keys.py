@@ -17,10 +17,16 @@ ROOT = "rgbw"
 _CHUNK = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.:\-]*")
 
 
+def is_chunk(value: object) -> bool:
+    """Whether ``value`` can be one chunk of a key expression (an id of a site, camera,
+    antenna, device or service)."""
+    # fullmatch: ``$`` would also match before a trailing newline ("dev\n")
+    return isinstance(value, str) and _CHUNK.fullmatch(value) is not None
+
+
 def check_chunk(value: str, what: str) -> str:
     """Return ``value`` if it can be one chunk of a key expression, else raise PayloadError."""
-    # fullmatch: ``$`` would also match before a trailing newline ("dev\n")
-    if not isinstance(value, str) or not _CHUNK.fullmatch(value):
+    if not is_chunk(value):
         raise PayloadError(
             f"{what}: expected a key-expression chunk of letters, digits and '_.:-' "
             f"(no '/', '*', '?', '#', '$', not starting with '.', ':', '-' or '@'), got {value!r}"
