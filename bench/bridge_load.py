@@ -29,7 +29,14 @@ import zenoh
 from phone_bridge import BridgeSettings, TokenStore, create_app
 from phone_bridge.tokens import new_token
 from rgbw_service.site.default import default_site
-from rgbw_service.transport import ZenohPublisher, build_config, free_port, loopback_settings
+from rgbw_service.transport import (
+    ZenohPublisher,
+    build_config,
+    free_port,
+    loopback_settings,
+    open_session,
+)
+from rgbw_service.transport._compat import is_matching, undeclare
 from rgbw_service.wire.codec import decode_rss
 
 
@@ -122,17 +129,17 @@ def run(
             received.append(data)
 
     with (
-        zenoh.open(build_config(loopback_settings(listen=zport))) as bridge_session,
-        zenoh.open(build_config(loopback_settings(connect=[zport]))) as sub_session,
+        open_session(build_config(loopback_settings(listen=zport))) as bridge_session,
+        open_session(build_config(loopback_settings(connect=[zport]))) as sub_session,
     ):
         sub = sub_session.declare_subscriber("rgbw/lab/rss/*", on_sample)
         probe = bridge_session.declare_publisher("rgbw/lab/rss/probe")
         deadline = time.monotonic() + 10.0
-        while not probe.matching_status.matching:
+        while not is_matching(probe):
             if time.monotonic() > deadline:
                 raise RuntimeError("the subscriber session never matched")
             time.sleep(0.01)
-        probe.undeclare()
+        undeclare(probe)
         with ZenohPublisher(bridge_session) as publisher:
             app = create_app(
                 site=site, tokens=TokenStore((entry,)), publisher=publisher, settings=settings
@@ -167,7 +174,7 @@ def run(
             while len(received) < accepted and time.monotonic() < deadline:
                 time.sleep(0.01)
             time.sleep(0.05)  # let any duplicate arrive before counting
-        sub.undeclare()
+        undeclare(sub)
     expected = devices * requests * samples
     if accepted != expected:
         raise RuntimeError(f"the bridge accepted {accepted} of {expected} samples")

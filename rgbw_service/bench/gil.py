@@ -16,7 +16,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -24,7 +24,7 @@ import zenoh
 from rgbw_service.bench.machine import machine_info, machine_line
 from rgbw_service.cli import plugins
 from rgbw_service.transport import build_config, free_port, loopback_settings, open_session
-from rgbw_service.transport._compat import undeclare
+from rgbw_service.transport._compat import is_matching, undeclare
 
 
 def _engine_loop(workdir: str, method: str, stop: Any, frames_done: Any) -> None:
@@ -65,7 +65,7 @@ def _hops(seconds: float, rate_hz: float) -> list[float]:
         sub = b.declare_subscriber("rgbw/bench/gil", on)
         pub = a.declare_publisher("rgbw/bench/gil")
         deadline = time.monotonic() + 10
-        while not cast(Any, pub).matching_status.matching and time.monotonic() < deadline:
+        while not is_matching(pub) and time.monotonic() < deadline:
             time.sleep(0.01)
         period = 1.0 / rate_hz
         start = time.monotonic()

@@ -24,7 +24,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -33,7 +33,7 @@ from rgbw_service.bench.machine import machine_info, machine_line, rss_mb
 from rgbw_service.cli import plugins
 from rgbw_service.recording.reader import Recording
 from rgbw_service.transport import ZenohSettings, build_config, free_port, open_session
-from rgbw_service.transport._compat import undeclare
+from rgbw_service.transport._compat import is_matching, undeclare
 from rgbw_service.wire import codec, keys
 
 
@@ -325,10 +325,7 @@ def run_latency(
                 key = keys.fg(name, cam)
                 pubs[key] = src.declare_publisher(key)
                 deadline = time.monotonic() + 20
-                while (
-                    not cast(Any, pubs[key]).matching_status.matching
-                    and time.monotonic() < deadline
-                ):
+                while not is_matching(pubs[key]) and time.monotonic() < deadline:
                     time.sleep(0.01)
             # the load generator stays cheap: one list of publishers per input key (one per
             # site), the payloads encoded before the clock starts (re-encoded per loop only)
