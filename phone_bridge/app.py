@@ -6,12 +6,13 @@ httpx that needs no sockets, and uvicorn's TLS and HTTP/1.1 keep-alive out of th
 
 Checks, in this order, each refusing the request as a whole with ``{"errors": [{"field",
 "reason"}]}``: bearer token (401), the token's rate (429), the token's sites (403), the site
-(404), the path ids (422, or 404 for an unknown gateway antenna), ``Content-Type`` (415), body
-size (413), JSON (400), the envelope (422), batch size (413), the source's rate (429). Then
-each sample is checked on its own (:mod:`phone_bridge.ingest`) and the good ones are published.
-Every response, of any route, is counted (``requests``, and ``refused_requests`` by status from
-400 up); an unexpected exception is logged with its traceback and answered 500 in the same
-shape (``field`` ``server``, reason ``internal error``).
+(404), the path ids (422, or 404 for an unknown gateway antenna), the Zenoh link (503: the
+session reaches no router or peer, so nothing published would be received), ``Content-Type``
+(415), body size (413), JSON (400), the envelope (422), batch size (413), the source's rate
+(429). Then each sample is checked on its own (:mod:`phone_bridge.ingest`) and the good ones
+are published. Every response, of any route, is counted (``requests``, and
+``refused_requests`` by status from 400 up); an unexpected exception is logged with its
+traceback and answered 500 in the same shape (``field`` ``server``, reason ``internal error``).
 
 Publishing runs in a worker thread (the Zenoh publisher may wait under congestion rather than
 drop); the answer is sent once every accepted sample has been handed to the publisher. The
@@ -24,6 +25,7 @@ import asyncio
 import json
 import logging
 import time
+from collections.abc import Callable
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -50,6 +52,9 @@ from rgbw_service.wire.keys import check_chunk
 
 API_VERSION = "1.0.0"
 _REALM = 'Bearer realm="phone-bridge"'
+UNLINKED_RETRY_S = 5
+"""``Retry-After`` of a 503 while the Zenoh session reaches no router or peer (a client
+session reconnects within seconds of its router coming back)."""
 
 log = logging.getLogger(__name__)
 
@@ -134,12 +139,14 @@ class Bridge:
         publisher: Publisher,
         settings: BridgeSettings,
         clock: Clock,
+        connected: Callable[[], bool] | None = None,
     ) -> None:
         self.site = site
         self.tokens = tokens
         self.publisher = publisher
         self.settings = settings
         self.clock = clock
+        self.connected = connected
         self.ingest = Ingest(site, settings)
         self.counters = Counters()
         n = settings.max_tracked_sources
@@ -222,6 +229,23 @@ class Bridge:
             {"Retry-After": str(retry)},
         )
 
+    def is_linked(self) -> bool:
+        """Whether published samples can reach anyone: the Zenoh session is connected to at
+        least one router or peer (always, without a ``connected`` probe)."""
+        return self.connected is None or self.connected()
+
+    def check_link(self) -> None:
+        """Refuse (503) a batch while nothing it published could be received: the app keeps
+        its samples and retries, instead of a 202 for samples that go nowhere."""
+        if not self.is_linked():
+            raise RefusalError(
+                503,
+                "server",
+                "the bridge is not connected to Zenoh (no router or peer reachable); nothing "
+                f"was published: retry in {UNLINKED_RETRY_S} s",
+                {"Retry-After": str(UNLINKED_RETRY_S)},
+            )
+
     async def read_json(self, request: Request) -> Any:
         ctype = request.headers.get("content-type", "")
         if ctype.split(";")[0].strip().lower() != "application/json":
@@ -282,6 +306,7 @@ class Bridge:
             check_chunk(device, "device")
         except PayloadError as exc:
             raise RefusalError(422, "path.device", str(exc)) from None
+        self.check_link()
         data = await self.read_json(request)
         try:
             env = PhoneEnvelope.model_validate(data)
@@ -303,6 +328,7 @@ class Bridge:
             raise RefusalError(
                 404, "path.antenna", f"site {site!r} has no antenna {antenna!r} (known: {known})"
             )
+        self.check_link()
         data = await self.read_json(request)
         try:
             env = GatewayEnvelope.model_validate(data)
@@ -321,6 +347,7 @@ class Bridge:
     def health(self) -> Health:
         return Health(
             status="ok",
+            zenoh="connected" if self.is_linked() else "disconnected",
             site=self.site.site,
             version=__version__,
             uptime_s=round(time.monotonic() - self.started, 3),
@@ -343,9 +370,24 @@ def _body_doc(model: type[BaseModel]) -> dict[str, Any]:
     }
 
 
+_HEADERS_DOC: dict[int, dict[str, Any]] = {
+    401: {"WWW-Authenticate": {"description": "Bearer", "schema": {"type": "string"}}},
+    429: {"Retry-After": {"description": "seconds to wait", "schema": {"type": "integer"}}},
+    503: {"Retry-After": {"description": "seconds to wait", "schema": {"type": "integer"}}},
+}
+
+
 def _error_doc(*codes: int) -> dict[int | str, dict[str, Any]]:
-    doc: dict[int | str, dict[str, Any]] = {
-        c: {"model": ErrorBody, "description": "refused as a whole"} for c in codes
+    doc: dict[int | str, dict[str, Any]] = {}
+    for c in codes:
+        doc[c] = {"model": ErrorBody, "description": "refused as a whole"}
+        if c in _HEADERS_DOC:
+            doc[c]["headers"] = _HEADERS_DOC[c]
+    doc[503] = {
+        "model": ErrorBody,
+        "description": "the bridge reaches no Zenoh router or peer; nothing was published "
+        "(field 'server'; retry after Retry-After seconds)",
+        "headers": _HEADERS_DOC[503],
     }
     return {**doc, **_INTERNAL_DOC}
 
@@ -365,6 +407,7 @@ def create_app(
     publisher: Publisher,
     settings: BridgeSettings | None = None,
     clock: Clock | None = None,
+    connected: Callable[[], bool] | None = None,
 ) -> FastAPI:
     """The bridge's ASGI app; every dependency is injected so tests are deterministic.
 
@@ -376,6 +419,9 @@ def create_app(
         or a :class:`~rgbw_service.transport.MemoryPublisher` in tests).
     settings : limits; defaults to :class:`BridgeSettings()`.
     clock : wall and monotonic clock; defaults to the system's.
+    connected : whether the publisher's Zenoh session reaches a router or peer (cheap; called
+        per request); while it is False, batches are refused with 503 and ``/v1/health`` says
+        ``"zenoh": "disconnected"``. None: always connected (an in-memory publisher).
     """
     bridge = Bridge(
         site=site,
@@ -383,6 +429,7 @@ def create_app(
         publisher=publisher,
         settings=settings or BridgeSettings(),
         clock=clock or SystemClock(),
+        connected=connected,
     )
     app = FastAPI(
         title="rgbw phone bridge",

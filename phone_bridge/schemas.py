@@ -89,7 +89,12 @@ class ErrorBody(_Model):
 class Health(_Model):
     """``GET /v1/health``."""
 
-    status: str = Field(examples=["ok"])
+    status: str = Field(description="'ok': the bridge is up", examples=["ok"])
+    zenoh: str = Field(
+        description="'connected' or 'disconnected': whether the bridge's Zenoh session reaches "
+        "a router or peer (while disconnected, batches are refused with 503)",
+        examples=["connected"],
+    )
     site: str
     version: str
     uptime_s: float

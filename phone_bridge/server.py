@@ -3,7 +3,8 @@
 ``main(config)`` in the shape of zenoh-python's examples: everything lives inside
 ``with open_session(conf) as session:`` (``zenoh.open``, with a session that cannot open
 reported as a :class:`~rgbw_service.transport.TransportError`) and is closed on the way out
-(Ctrl-C or SIGTERM stop uvicorn, which returns here).
+(Ctrl-C or SIGTERM stop uvicorn, which returns here). While the session reaches no router or
+peer (:func:`zenoh_linked`), batches are answered 503 rather than 202 for samples nobody gets.
 """
 
 from __future__ import annotations
@@ -11,10 +12,12 @@ from __future__ import annotations
 import logging
 import re
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import uvicorn
+import zenoh
 
 from phone_bridge.app import create_app
 from phone_bridge.settings import BridgeSettings
@@ -36,6 +39,16 @@ def default_ident() -> str:
     """``<hostname>`` turned into a key-expression chunk (the bridge's id in presence keys)."""
     name = re.sub(r"[^A-Za-z0-9_.:\-]", "-", socket.gethostname()) or "bridge"
     return name if re.match(r"^[A-Za-z0-9_]", name) else "h" + name
+
+
+def zenoh_linked(session: zenoh.Session) -> Callable[[], bool]:
+    """Whether ``session`` reaches at least one router or peer now (about a microsecond): with
+    neither, nothing it publishes can be received, so the bridge answers 503 instead of 202."""
+
+    def linked() -> bool:
+        return bool(session.info.routers_zid() or session.info.peers_zid())
+
+    return linked
 
 
 @dataclass(frozen=True)
@@ -72,7 +85,13 @@ def serve(
     """Serve until interrupted; returns the exit code."""
     conf = build_config(zenoh_settings)
     with open_session(conf) as session, ZenohPublisher(session) as publisher:
-        app = create_app(site=site, tokens=tokens, publisher=publisher, settings=settings)
+        app = create_app(
+            site=site,
+            tokens=tokens,
+            publisher=publisher,
+            settings=settings,
+            connected=zenoh_linked(session),
+        )
         snapshot = app.state.bridge.status_snapshot
         with Presence(
             session, site=site.site, role="bridge", ident=options.ident, snapshot=snapshot
