@@ -159,6 +159,28 @@ def test_serve_refuses_bad_values_before_a_session(
     assert f"rgbw serve: error: {message}" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        ([], "--model: method 'cascade' needs a fitted radio model (rgbw calibrate)"),
+        (["--model", "missing.json"], "--model missing.json: no such file"),
+    ],
+)
+def test_serve_refuses_a_missing_model_before_a_session(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    no_session: None,
+    flags: list[str],
+    message: str,
+) -> None:
+    """The default method (the cascade) needs a model: said before any session opens."""
+    write_scene(tmp_path, frames=2)
+    base = ["--site", str(tmp_path / "site.json"), *flags]
+    assert serve_cli.main([*base, *_loopback()]) == 2
+    err = capsys.readouterr().err
+    assert f"rgbw-serve: error: {message}" in err and "Traceback" not in err
+
+
 def _flags(text: str) -> list[str]:
     return re.findall(r"(?<![\w-])--?[a-z][a-z-]*", text)
 

@@ -124,7 +124,13 @@ def check_arguments(args: argparse.Namespace) -> Site:
         site.camera(args.camera)
     except SiteError as exc:
         raise InputError(f"--camera: {exc}") from None
-    registry.get(args.method)  # an unknown method is refused before anything starts
+    info = registry.get(args.method)  # an unknown method is refused before anything starts
+    if info.needs_model and args.model is None:
+        raise InputError(
+            f"--model: method {args.method!r} needs a fitted radio model (rgbw calibrate)"
+        )
+    if args.model is not None and not args.model.is_file():
+        raise InputError(f"--model {args.model}: no such file (a model from rgbw calibrate)")
     return site
 
 
