@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,15 @@ import numpy as np
 from rgbw_service.cli import plugins
 from rgbw_service.cli.progress import Progress
 from rgbw_service.evaluation import iter_frames, match_frame, paired_truth
+from rgbw_service.experiments.args import (
+    check_calibration_seed,
+    check_calibration_walk,
+    check_distinct,
+    check_plot,
+    check_positive_int,
+    check_sim,
+    json_safe,
+)
 from rgbw_service.localize.localizer import SparseLocalizer
 from rgbw_service.methods.base import Localizer
 from rgbw_service.methods.registry import available
@@ -97,8 +107,7 @@ def calibration_model(args: argparse.Namespace, workdir: Path) -> Path:
     from rgbw_service.radio.modelfile import save_model
     from rgbw_service.radio.samples import labelled_samples
 
-    if args.calibration_seed in args.seeds:
-        raise SystemExit("--calibration-seed must differ from every --seeds value")
+    check_calibration_seed(args.calibration_seed, args.seeds)
     tag = f"{args.preset}-{args.calibration_seconds:g}s-seed{args.calibration_seed}"
     path = workdir / f"model-{tag}.json"
     if not path.is_file():
@@ -199,6 +208,29 @@ def _n_frames(rec: Recording) -> int:
     return sum(1 for _ in rec.truth_frames()) or 1
 
 
+def check_args(
+    args: argparse.Namespace,
+    *,
+    people: Sequence[int],
+    people_flag: str = "--people",
+    w_fractions: Sequence[float] = (1.0,),
+) -> None:
+    """Refuse bad arguments before the calibration walk is simulated: the calibration walk's
+    and every crowd session's simulator config (``people`` × ``w_fractions`` × ``--seeds``),
+    ``--stride``, repeated seeds and ``--plot``."""
+    check_positive_int("--stride", args.stride)
+    check_distinct("--seeds", args.seeds)
+    check_calibration_walk(args)
+    flags = {"people": people_flag, "seconds": "--seconds", "seed": "--seeds"}
+    flags["w_fraction"] = "--fractions"
+    for n in people:
+        for frac in w_fractions:
+            for seed in args.seeds:
+                cfg = {"preset": args.preset, "people": n, "seconds": args.seconds}
+                check_sim({**cfg, "w_fraction": frac, "seed": seed}, flags)
+    check_plot(getattr(args, "plot", None))
+
+
 def _workdir(args: argparse.Namespace) -> tuple[Path, tempfile.TemporaryDirectory[str] | None]:
     if args.workdir is not None:
         args.workdir.mkdir(parents=True, exist_ok=True)
@@ -208,6 +240,7 @@ def _workdir(args: argparse.Namespace) -> tuple[Path, tempfile.TemporaryDirector
 
 
 def run_table1(args: argparse.Namespace) -> int:
+    check_args(args, people=[args.people])
     wd, tmp = _workdir(args)
     try:
         model = calibration_model(args, wd)
@@ -226,7 +259,7 @@ def run_table1(args: argparse.Namespace) -> int:
         for k, v in res.items()
     ]
     if args.json:
-        print(json.dumps({"config": _cfg(args), "rows": rows}, indent=2))
+        print(json.dumps(json_safe({"config": _cfg(args), "rows": rows}), indent=2))
         return 0
     print(f"Table 1 — {args.people} people, seeds {args.seeds}, {args.seconds:g} s")
     print(
@@ -243,6 +276,8 @@ def run_table1(args: argparse.Namespace) -> int:
 
 
 def run_table2(args: argparse.Namespace) -> int:
+    check_distinct("--fractions", args.fractions)
+    check_args(args, people=[args.people], w_fractions=args.fractions)
     wd, tmp = _workdir(args)
     rows = []
     try:
@@ -267,7 +302,7 @@ def run_table2(args: argparse.Namespace) -> int:
         if tmp is not None:
             tmp.cleanup()
     if args.json:
-        print(json.dumps({"config": _cfg(args), "rows": rows}, indent=2))
+        print(json.dumps(json_safe({"config": _cfg(args), "rows": rows}), indent=2))
         return 0
     print(f"Table 2 — {args.people} people, seeds {args.seeds} (paper: its cascade)")
     print(
@@ -283,6 +318,8 @@ def run_table2(args: argparse.Namespace) -> int:
 
 
 def run_fig7(args: argparse.Namespace) -> int:
+    check_distinct("--counts", args.counts)
+    check_args(args, people=args.counts, people_flag="--counts")
     wd, tmp = _workdir(args)
     points: dict[str, list[dict[str, float]]] = {}
     try:
@@ -298,7 +335,7 @@ def run_fig7(args: argparse.Namespace) -> int:
     if args.plot is not None:
         _plot_fig7(points, args.plot)
     if args.json:
-        print(json.dumps({"config": _cfg(args), "points": points}, indent=2))
+        print(json.dumps(json_safe({"config": _cfg(args), "points": points}), indent=2))
         return 0
     print(f"Fig. 7 — recall / precision against the number of people, seeds {args.seeds}")
     print(f"{'method':10s} " + " ".join(f"{n:>11d}" for n in args.counts))

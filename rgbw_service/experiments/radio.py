@@ -10,13 +10,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from rgbw_service.cli import plugins
+from rgbw_service.experiments.args import (
+    check_calibration_walk,
+    check_distinct,
+    check_plot,
+    check_sim,
+    json_safe,
+)
 from rgbw_service.radio.model import ModelParams, RadioModel, fit_model, load_model
 from rgbw_service.radio.samples import LabelledSamples, labelled_samples
 from rgbw_service.radio.study import PAPER_FIG2_MEAN_M, STAGES, fig2_numbers, fig8_numbers
@@ -61,8 +67,7 @@ def _simulate(out: Path, **kw: Any) -> Recording:
 
 def prepare(args: argparse.Namespace, workdir: Path) -> Setup:
     """Simulate (or reuse) the calibration walk and the crowd sessions; fit (or reuse) the model."""
-    if args.calibration_seed in args.seeds:
-        raise SystemExit("--calibration-seed must differ from every --seeds value")
+    check_args(args)
     cal_dir = (
         workdir / f"calib-{args.preset}-{args.calibration_seconds:g}s-seed{args.calibration_seed}"
     )
@@ -92,22 +97,24 @@ def prepare(args: argparse.Namespace, workdir: Path) -> Setup:
     return Setup(model, cal, tests)
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad arguments before the calibration walk is simulated (InputError naming the
+    flag): the simulator configs it will build, repeated or shared seeds, ``--plot``."""
+    check_distinct("--seeds", args.seeds)
+    check_calibration_walk(args)
+    flags = {"people": "--people", "seconds": "--seconds", "seed": "--seeds"}
+    for s in args.seeds:
+        cfg = {"preset": args.preset, "people": args.people, "seconds": args.seconds, "seed": s}
+        check_sim(cfg, flags)
+    check_plot(args.plot)
+
+
 def _workdir(args: argparse.Namespace) -> tuple[Path, tempfile.TemporaryDirectory[str] | None]:
     if args.workdir is not None:
         args.workdir.mkdir(parents=True, exist_ok=True)
         return args.workdir, None
     tmp = tempfile.TemporaryDirectory(prefix="rgbw-radio-")
     return Path(tmp.name), tmp
-
-
-def _clean(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_clean(x) for x in v]
-    return v
 
 
 def _config(args: argparse.Namespace) -> dict[str, Any]:
@@ -124,6 +131,7 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
 
 # -- fig2 -------------------------------------------------------------------------------------
 def run_fig2(args: argparse.Namespace) -> int:
+    check_args(args)
     workdir, tmp = _workdir(args)
     try:
         setup = prepare(args, workdir)
@@ -134,7 +142,7 @@ def run_fig2(args: argparse.Namespace) -> int:
             tmp.cleanup()
     res["config"] = _config(args)
     if args.json:
-        print(json.dumps(_clean(res)))
+        print(json.dumps(json_safe(res)))
     else:
         print(f"Fig. 2 — radius error (estimate − truth, m) on {res['readings']} held-out readings")
         print(f"{'stage':<16}{'n':>7}{'mean':>8}{'median':>8}{'MAE':>7}{'>1.5m':>7}{'paper':>7}")
@@ -194,6 +202,7 @@ def _plot_fig2(res: dict[str, Any], path: Path) -> None:
 
 # -- fig8 -------------------------------------------------------------------------------------
 def run_fig8(args: argparse.Namespace) -> int:
+    check_args(args)
     workdir, tmp = _workdir(args)
     try:
         setup = prepare(args, workdir)
@@ -203,7 +212,7 @@ def run_fig8(args: argparse.Namespace) -> int:
             tmp.cleanup()
     res["config"] = _config(args)
     if args.json:
-        print(json.dumps(_clean(res)))
+        print(json.dumps(json_safe(res)))
     else:
         print("Fig. 8 — W-only localization error per device-frame, held-out crowd sessions")
         print(f"{'step':<42}{'mean':>7}{'median':>8}{'coverage':>10}{'common':>8}")

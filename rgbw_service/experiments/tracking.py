@@ -35,6 +35,7 @@ from typing import Any
 
 from rgbw_service.cli import plugins
 from rgbw_service.errors import InputError
+from rgbw_service.experiments.args import check_distinct, check_plot, check_sim, json_safe
 from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.track.evaluate import (
     CURVE_EDGES_S,
@@ -62,6 +63,22 @@ TUNING_SEEDS = frozenset(range(1, 10)) | frozenset(range(500, 504))
 """Seeds used for tuning: 1–9 (the tracklet model), 500–503 (with real localizers, issue #5)."""
 
 
+def _calibration(preset: str, seed: int, seconds: float) -> dict[str, Any]:
+    """The simulator config of a calibration walk."""
+    return {"preset": preset, "calibration": True, "seed": seed, "seconds": seconds}
+
+
+def _scene(
+    args: argparse.Namespace, people: int, seed: int, crowd: dict[str, Any] | None
+) -> dict[str, Any]:
+    """The simulator config of one scene (``crowd``: the whole crowd block, or None)."""
+    scene: dict[str, Any] = {"preset": args.preset, "people": people, "seed": seed}
+    scene["seconds"] = args.seconds
+    if crowd is not None:
+        scene["crowd"] = crowd
+    return scene
+
+
 def _model(workdir: Path, seed: int, seconds: float, preset: str) -> Path:
     from rgbw_service.radio.model import fit_model
     from rgbw_service.radio.modelfile import save_model
@@ -71,9 +88,7 @@ def _model(workdir: Path, seed: int, seconds: float, preset: str) -> Path:
     path = workdir / f"model-{preset}-{seed}.json"
     if not path.exists():
         rec_dir = simulate(
-            SimConfig.model_validate(
-                {"preset": preset, "calibration": True, "seed": seed, "seconds": seconds}
-            ),
+            SimConfig.model_validate(_calibration(preset, seed, seconds)),
             workdir / f"calib-{preset}-{seed}",
         )
         rec = Recording(rec_dir)
@@ -91,7 +106,7 @@ def crowd_overrides(preset: str, items: list[str]) -> dict[str, float]:
     fields = sorted(CrowdParams.model_fields)
     out: dict[str, float] = {}
     for item in items:
-        name, text = split_override("--crowd", item, fields)
+        name, text = split_override("--crowd", item, fields, out)
         try:
             out[name] = float(text)
         except ValueError:
@@ -115,16 +130,30 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     from rgbw_service.evaluation.crowd import crowd_stats
     from rgbw_service.sim import SimConfig, simulate
 
+    # every argument is checked before the first scene is simulated
     bad = TUNING_SEEDS & set(args.seeds)
     if bad and not args.allow_tuning_seeds:
-        raise SystemExit(f"seeds {sorted(bad)} were used for tuning; pass --allow-tuning-seeds")
-    check_detector(args.detector)  # before any scene is simulated
+        raise InputError(
+            f"--seeds: {sorted(bad)} were used for tuning; pass --allow-tuning-seeds to use them"
+        )
+    check_distinct("--people", args.people)
+    check_distinct("--seeds", args.seeds)
+    check_detector(args.detector)
     params = with_overrides(identity_for(args.detector), args.param)
     crowd = crowd_overrides(args.preset, args.crowd)
     crowd_block = None
     if crowd:  # the preset's crowd with the overrides
         base = SimConfig.model_validate({"preset": args.preset}).crowd.model_dump()
         crowd_block = {**base, **crowd}
+    calib_flags = {"seed": "--calib-offset (+ --seeds)", "seconds": "--calib-seconds"}
+    scene_flags = {"people": "--people", "seed": "--seeds", "seconds": "--seconds"}
+    for seed in args.seeds:
+        check_sim(
+            _calibration(args.preset, args.calib_offset + seed, args.calib_seconds), calib_flags
+        )
+        for n in args.people:
+            check_sim(_scene(args, n, seed, crowd_block), scene_flags)
+    check_plot(args.plot)
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="rgbw-table3-"))
     workdir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
@@ -136,11 +165,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         scenes: list[list[TruthFrame]] = []
         for seed in args.seeds:
             model = _model(workdir, args.calib_offset + seed, args.calib_seconds, args.preset)
-            scene: dict[str, Any] = {"preset": args.preset, "people": n, "seed": seed}
-            scene["seconds"] = args.seconds
-            if crowd_block is not None:
-                scene["crowd"] = crowd_block
-            cfg = SimConfig.model_validate(scene)
+            cfg = SimConfig.model_validate(_scene(args, n, seed, crowd_block))
             rec_dir = workdir / _scene_name(args.preset, n, seed, args.seconds, crowd)
             if not rec_dir.exists():
                 simulate(cfg, rec_dir)
@@ -320,20 +345,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
-def _json_safe(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {str(k): _json_safe(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_json_safe(x) for x in v]
-    return v
-
-
 def run(args: argparse.Namespace) -> int:
     out = run_table3(args)
     if args.json:
-        print(json.dumps(_json_safe(out)))
+        print(json.dumps(json_safe(out)))
     else:
         _print(out)
     if args.plot is not None:

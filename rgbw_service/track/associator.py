@@ -23,8 +23,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from rgbw_service.errors import InputError
 from rgbw_service.track.base import Association, Track, Updater
+from rgbw_service.track.checks import positive
 
 CHI2_2DOF_99 = 9.21
 """99 % quantile of χ² with 2 degrees of freedom."""
@@ -52,11 +52,10 @@ class GatedHungarianAssociator:
         max_distance: float = 1.0,
         confirmed_first: bool = False,
     ) -> None:
-        if gate <= 0 or max_distance <= 0:
-            raise InputError(f"gate and max_distance must be positive, got {gate}, {max_distance}")
         self.updater = updater
-        self.gate = float(gate)
-        self.max_distance = float(max_distance)
+        # inf: no gate of that kind
+        self.gate = positive("gate", gate, finite=False, unit=" (a χ²₂ threshold)")
+        self.max_distance = positive("max_distance", max_distance, finite=False, unit=" (m)")
         self.confirmed_first = bool(confirmed_first)
 
     def distances(

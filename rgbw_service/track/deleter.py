@@ -1,9 +1,10 @@
-"""Track deletion: tentative tracks at their first miss, confirmed ones after a coasting time."""
+"""Track deletion: tentative tracks after a few consecutive misses, confirmed ones after a
+coasting time."""
 
 from __future__ import annotations
 
-from rgbw_service.errors import InputError
 from rgbw_service.track.base import Track
+from rgbw_service.track.checks import integer
 
 
 class CoastingDeleter:
@@ -16,13 +17,8 @@ class CoastingDeleter:
     """
 
     def __init__(self, *, max_coast_ms: int = 1500, tentative_misses: int = 2) -> None:
-        if max_coast_ms <= 0 or tentative_misses < 1:
-            raise InputError(
-                f"max_coast_ms must be positive and tentative_misses ≥ 1, got {max_coast_ms}, "
-                f"{tentative_misses}"
-            )
-        self.max_coast_ms = int(max_coast_ms)
-        self.tentative_misses = int(tentative_misses)
+        self.max_coast_ms = integer("max_coast_ms", max_coast_ms, minimum=1, unit=" (ms)")
+        self.tentative_misses = integer("tentative_misses", tentative_misses, minimum=1)
 
     def delete(self, track: Track, t: int) -> bool:
         if not track.confirmed:

@@ -75,23 +75,30 @@ def identity_for(detector: str) -> TemporalParams:
     return CLEAN_IDENTITY if is_noisy_truth(detector) else LOCALIZER_IDENTITY
 
 
-def split_override(flag: str, item: str, names: Collection[str]) -> tuple[str, str]:
-    """``NAME=VALUE`` → (NAME, VALUE text), NAME one of ``names``; the error names ``flag``."""
+def split_override(
+    flag: str, item: str, names: Collection[str], seen: Collection[str] = ()
+) -> tuple[str, str]:
+    """``NAME=VALUE`` → (NAME, VALUE text), NAME one of ``names`` and not among ``seen`` (the
+    names already given: a second value would silently replace the first); the error names
+    ``flag``."""
     name, sep, text = item.partition("=")
     name = name.strip()
     if not sep or name not in names:
         raise InputError(
             f"{flag}: expected NAME=VALUE with NAME one of {', '.join(sorted(names))}, got {item!r}"
         )
+    if name in seen:
+        raise InputError(f"{flag} {name}: given twice (expected one value), got {item!r} again")
     return name, text
 
 
 def with_overrides(params: TemporalParams, items: Sequence[str]) -> TemporalParams:
-    """``params`` with ``NAME=VALUE`` overrides (``--param``), each checked by name and type."""
+    """``params`` with ``NAME=VALUE`` overrides (``--param``), each checked by name, type and
+    range (``TemporalParams``)."""
     fields = {f.name: f for f in dataclasses.fields(TemporalParams)}
     changes: dict[str, Any] = {}
     for item in items:
-        name, text = split_override("--param", item, fields)
+        name, text = split_override("--param", item, fields, changes)
         kind = int if fields[name].type in ("int", int) else float  # the declared type
         try:
             changes[name] = kind(text)
@@ -100,7 +107,10 @@ def with_overrides(params: TemporalParams, items: Sequence[str]) -> TemporalPara
                 f"--param {name}: expected {'an integer' if kind is int else 'a number'}, "
                 f"got {text!r}"
             ) from None
-    return dataclasses.replace(params, **changes)
+    try:
+        return dataclasses.replace(params, **changes)
+    except InputError as e:  # TemporalParams names the field
+        raise InputError(f"--param {e}") from None
 
 
 def is_noisy_truth(detector: str) -> bool:
@@ -225,6 +235,14 @@ def run_recording(
     if not recording.has_truth:
         raise InputError(f"{recording.directory}: the identity task needs truth.csv")
     radio = load_model(model, site)
+    # built (and so checked) before the localizer's long run
+    pipe = IdentityPipeline(
+        site,
+        WPipeline(site, radio),
+        methods=methods,
+        params=params or identity_for(detector),
+        tracker=(tracking or tracking_for(detector)).build(),
+    )
     if is_noisy_truth(detector):
         detect: Any = noisy_truth(detector, seed=seed)
     else:
@@ -235,13 +253,6 @@ def run_recording(
         def detect(frame: FrameBundle, truth: TruthFrame) -> np.ndarray:
             return by_t[frame.t]
 
-    pipe = IdentityPipeline(
-        site,
-        WPipeline(site, radio),
-        methods=methods,
-        params=params or identity_for(detector),
-        tracker=(tracking or tracking_for(detector)).build(),
-    )
     frames = recording_frames(recording)
     return run_identity(frames if progress is None else _ticking(frames, progress), detect, pipe)
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rgbw_service.errors import InputError
 from rgbw_service.track.base import GaussianState, Track
+from rgbw_service.track.checks import integer, positive
 
 
 class MOfNInitiator:
@@ -21,14 +21,9 @@ class MOfNInitiator:
     def __init__(
         self, *, position_sd: float = 0.2, velocity_sd: float = 1.0, min_hits: int = 3
     ) -> None:
-        if position_sd <= 0 or velocity_sd <= 0 or min_hits < 1:
-            raise InputError(
-                "position_sd and velocity_sd must be positive and min_hits ≥ 1, got "
-                f"{position_sd}, {velocity_sd}, {min_hits}"
-            )
-        self.position_sd = float(position_sd)
-        self.velocity_sd = float(velocity_sd)
-        self.min_hits = int(min_hits)
+        self.position_sd = positive("position_sd", position_sd, unit=" (m)")
+        self.velocity_sd = positive("velocity_sd", velocity_sd, unit=" (m/s)")
+        self.min_hits = integer("min_hits", min_hits, minimum=1)
 
     def initiate(self, t: int, detections: np.ndarray) -> list[GaussianState]:
         det = np.asarray(detections, dtype=float).reshape(-1, 2)

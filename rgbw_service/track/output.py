@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from rgbw_service.track.checks import integer, probability
 from rgbw_service.track.identity.base import DeviceAssignment
 from rgbw_service.track.tracker import TrackState
 
@@ -68,8 +69,8 @@ class DeviceRelinker:
     """
 
     def __init__(self, *, min_confidence: float = 0.8, forget_ms: int = 600_000) -> None:
-        self.min_confidence = float(min_confidence)
-        self.forget_ms = int(forget_ms)
+        self.min_confidence = probability("min_confidence", min_confidence)
+        self.forget_ms = integer("forget_ms", forget_ms, minimum=0, unit=" (ms)")
         self._public: dict[int, int] = {}  # live tracker id → public id
         self._device_owner: dict[str, int] = {}  # device → public id it was last seen with
         self._device_t: dict[str, int] = {}  # device → when it was last confidently assigned

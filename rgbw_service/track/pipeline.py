@@ -55,6 +55,9 @@ class TrackerConfig:
     max_coast_ms: int = 1500
     confirmed_first: bool = True
 
+    def __post_init__(self) -> None:
+        self.build()  # the roles refuse impossible values (InputError naming the field)
+
     def build(self) -> Tracker:
         from rgbw_service.track.associator import GatedHungarianAssociator
         from rgbw_service.track.deleter import CoastingDeleter

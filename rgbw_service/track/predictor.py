@@ -21,6 +21,7 @@ import numpy as np
 
 from rgbw_service.errors import InputError
 from rgbw_service.track.base import GaussianState
+from rgbw_service.track.checks import positive
 
 
 def transition(dt: float) -> np.ndarray:
@@ -50,10 +51,8 @@ class ConstantVelocityPredictor:
     """
 
     def __init__(self, *, q: float = 1.0, max_speed: float = 2.5) -> None:
-        if q <= 0 or max_speed <= 0:
-            raise InputError(f"q and max_speed must be positive, got q={q}, max_speed={max_speed}")
-        self.q = float(q)
-        self.max_speed = float(max_speed)
+        self.q = positive("q", q, unit=" (m²/s³)")
+        self.max_speed = positive("max_speed", max_speed, unit=" (m/s)")
 
     def predict(self, state: GaussianState, t: int) -> GaussianState:
         dt = (t - state.t) / 1000.0

@@ -28,6 +28,7 @@ from rgbw_service.track.base import (
     TrackStatus,
     Updater,
 )
+from rgbw_service.track.checks import integer
 from rgbw_service.track.deleter import CoastingDeleter
 from rgbw_service.track.initiator import MOfNInitiator
 from rgbw_service.track.predictor import ConstantVelocityPredictor
@@ -111,20 +112,32 @@ class Tracker:
 
         Parameters
         ----------
-        t : frame time, UNIX ms, not before the previous call's
+        t : frame time, UNIX ms (an integer), not before the previous call's
         detections : ndarray of shape (k, 2), metres (k may be 0)
 
         Returns the confirmed tracks at ``t``; :attr:`events` holds the tracklets started and
         ended at this frame.
         """
-        det = np.asarray(detections, dtype=float)
-        if det.size == 0:
+        try:
+            det = np.asarray(detections, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(
+                "detections: expected numbers, an ndarray of shape (k, 2) in metres, got "
+                f"{type(detections).__name__} {str(detections)[:40]}"
+            ) from None
+        if det.shape == (0,):  # [] or np.array([])
             det = det.reshape(0, 2)
-        if det.ndim != 2 or det.shape[1] != 2 or not np.all(np.isfinite(det)):
+        if det.ndim != 2 or det.shape[1] != 2:
             raise InputError(
                 f"detections: expected a finite ndarray of shape (k, 2) in metres, got shape "
                 f"{det.shape}; pass np.zeros((0, 2)) for a frame without detections"
             )
+        if not np.all(np.isfinite(det)):
+            bad = np.flatnonzero(~np.all(np.isfinite(det), axis=1)).tolist()
+            raise InputError(
+                f"detections: expected finite positions in metres, got NaN or inf in rows {bad}"
+            )
+        t = integer("t", t, minimum=0, unit=" (the frame time in UNIX ms)")
         if self._t is not None and t < self._t:
             raise InputError(f"t={t} is before the previous frame's t={self._t} (time order)")
         self._t = t

@@ -14,8 +14,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rgbw_service.errors import InputError
 from rgbw_service.track.base import GaussianState
+from rgbw_service.track.checks import positive
 
 H = np.hstack([np.eye(2), np.zeros((2, 2))])
 """Measurement matrix: the detection is the position, shape (2, 4)."""
@@ -31,9 +31,7 @@ class PositionUpdater:
     """
 
     def __init__(self, *, r: float = 0.2) -> None:
-        if r <= 0:
-            raise InputError(f"r: expected a positive standard deviation in metres, got {r}")
-        self.r = float(r)
+        self.r = positive("r", r, unit=" (a standard deviation in metres)")
         self.R = self.r**2 * np.eye(2)
 
     def innovation(self, predicted: GaussianState) -> tuple[np.ndarray, np.ndarray]:

@@ -21,7 +21,12 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from rgbw_service.errors import InputError
-from rgbw_service.track.identity.base import DeviceAssignment, WObservation
+from rgbw_service.track.identity.base import (
+    DeviceAssignment,
+    WObservation,
+    track_positions,
+    w_position,
+)
 from rgbw_service.track.tracker import TrackState
 
 AnchorMethod = Literal["hungarian", "greedy"]
@@ -83,12 +88,12 @@ class AnchorAssigner:
         self, observations: Sequence[WObservation], tracks: Sequence[TrackState]
     ) -> dict[str, DeviceAssignment]:
         """The assignment of every observed device (device → its track or None)."""
-        placed = [o for o in observations if o.position is not None]
+        t = track_positions(tracks)
+        placed = [o for o in observations if w_position(o) is not None]
         out = {o.device: DeviceAssignment(None, 0.0) for o in observations}
         if not placed or not tracks:
             return out
         w = np.array([o.position for o in placed], dtype=float)
-        t = np.array([s.xy for s in tracks], dtype=float)
         cost = cost_matrix(w, t)
         match = hungarian_match(cost) if self.method == "hungarian" else greedy_match(cost)
         for o, j in zip(placed, match, strict=True):

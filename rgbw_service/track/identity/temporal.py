@@ -54,7 +54,7 @@ Where the device is now (``position_weight`` β > 0)
 Assignment (on M; M = S when β = 0)
     P(j | i) ∝ (1 − π₀)/J · e^{M_ij / T} and P(∅ | i) ∝ π₀ (carrier not tracked), the reported
     confidence; T calibrates it (1 for clean tracks, fitted for a localizer's). The joint answer
-    maximises Σ S_ij over assignments where a track takes at most two devices (the second pays
+    maximises Σ M_ij over assignments where a track takes at most two devices (the second pays
     c₂: one person may carry two phones) and a device may stay unassigned at a reward of m₀;
     ``linear_sum_assignment`` solves it exactly.
 """
@@ -70,7 +70,13 @@ from scipy.optimize import linear_sum_assignment
 from rgbw_service.errors import InputError
 from rgbw_service.radio.rings import Ring
 from rgbw_service.site.model import Site
-from rgbw_service.track.identity.base import DeviceAssignment, WObservation
+from rgbw_service.track import checks
+from rgbw_service.track.identity.base import (
+    DeviceAssignment,
+    WObservation,
+    track_positions,
+    w_position,
+)
 from rgbw_service.track.tracker import TrackState
 from rgbw_service.track.tracklets import Tracklet, TrackletEvents
 
@@ -137,16 +143,25 @@ class TemporalParams:
     forget_ms: int = 600_000
 
     def __post_init__(self) -> None:
-        positive: tuple[str, ...] = ("prior_offset_sd", "prior_slope_sd", "noise_sd")
-        positive += ("evidence_weight", "memory_s", "position_sd", "confidence_temperature")
-        if self.position_weight < 0:
-            raise InputError(f"position_weight: expected ≥ 0, got {self.position_weight}")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise InputError(f"{name}: expected a positive value, got {getattr(self, name)}")
+        """Refuse impossible values (InputError naming the field); NaN never passes. τ and
+        the link penalties may be +inf (no decay; a link never taken)."""
+        for name in ("prior_offset_sd", "prior_slope_sd", "noise_sd", "evidence_weight"):
+            checks.positive(name, getattr(self, name))
+        for name in ("position_sd", "confidence_temperature"):
+            checks.positive(name, getattr(self, name))
+        checks.positive("memory_s", self.memory_s, finite=False, unit=" (s)")
+        for name in ("offset_walk", "second_device_penalty", "position_weight"):
+            checks.non_negative(name, getattr(self, name))
+        for name in ("switch_penalty", "rebirth_penalty"):
+            checks.non_negative(name, getattr(self, name), finite=False, unit=" (nats)")
+        checks.finite("prior_slope", self.prior_slope)
+        checks.finite("min_score", self.min_score, unit=" (nats)")
         for name in ("outlier", "null_prior"):
-            if not 0 < getattr(self, name) < 1:
-                raise InputError(f"{name}: expected a value in (0, 1), got {getattr(self, name)}")
+            value = getattr(self, name)
+            if not (checks.is_real(value) and 0 < value < 1):  # NaN fails
+                raise InputError(f"{name}: expected a value in (0, 1), got {value}")
+        for name in ("active_ms", "relink_ms", "position_ms", "forget_ms"):
+            checks.integer(name, getattr(self, name), minimum=0, unit=" (ms)")
         if self.forget_ms < self.active_ms:
             raise InputError(
                 f"forget_ms: expected ≥ active_ms ({self.active_ms}), got {self.forget_ms}"
@@ -163,7 +178,9 @@ class TemporalIdentity:
     params : model parameters
 
     Call, per frame and in this order: :meth:`on_tracklets` with the tracker's events,
-    :meth:`observe` with the devices that have a new RSS sample, :meth:`assign`.
+    :meth:`observe` with the devices that have a new RSS sample, :meth:`assign`. Frame times
+    must not go back; tracks must have distinct ids and finite positions, rings must be of the
+    site's antenna ids, and W positions finite (InputError otherwise, before any state changes).
 
     The chain states live in arrays with one row per device and one column per tracklet
     (a column is reused once its tracklet is forgotten): the score S (D, K), the filter's
@@ -187,8 +204,11 @@ class TemporalIdentity:
         half_diagonal: float,
         params: TemporalParams | None = None,
     ) -> None:
-        if not antennas or half_diagonal <= 0:
-            raise InputError("antennas must not be empty and half_diagonal must be positive")
+        if not antennas or not all(np.all(np.isfinite(xy)) for xy in antennas.values()):
+            raise InputError(
+                f"antennas: expected at least one antenna at a finite (x, y), got {antennas}"
+            )
+        checks.positive("half_diagonal", half_diagonal, unit=" (m)")
         self.params = p = params or TemporalParams()
         self._ant = {a: i for i, a in enumerate(sorted(antennas))}
         self._axy = np.array([antennas[a] for a in sorted(antennas)], dtype=float)  # (A, 2)
@@ -350,12 +370,27 @@ class TemporalIdentity:
     def observe(
         self, t: int, observations: Sequence[WObservation], tracks: Sequence[TrackState]
     ) -> None:
-        """Add the evidence of new W observations at frame time ``t`` (UNIX ms)."""
+        """Add the evidence of new W observations at frame time ``t`` (UNIX ms, not before
+        the previous call's)."""
         p = self.params
-        self._now = max(self._now, t)
+        t = checks.integer("t", t, minimum=0, unit=" (the frame time in UNIX ms)")
+        if t < self._now:
+            raise InputError(
+                f"t={t} is before the previous observation's t={self._now} (time order)"
+            )
+        xy = track_positions(tracks)
+        positions = [w_position(o) for o in observations]
+        for o in observations:
+            unknown = sorted({r.antenna for r in o.rings} - self._ant.keys())
+            if unknown:
+                raise InputError(
+                    f"device {o.device}: rings of antennas {unknown}, expected antennas of "
+                    f"the site ({', '.join(self._ant)})"
+                )
+        self._now = t
         self._forget_devices(self._now)
         batch: list[tuple[int, list[Ring]]] = []
-        for o in observations:
+        for o, pos in zip(observations, positions, strict=True):
             self._first.setdefault(o.device, t)
             row = self._device_row(o.device)
             last = self._last.get(o.device, t)
@@ -363,19 +398,23 @@ class TemporalIdentity:
                 # S ← S e^{−Δt/τ}
                 self._score[row] *= float(np.exp(-(t - last) / 1000.0 / p.memory_s))
             self._last[o.device] = t
-            if o.position is not None:
-                self._pos[o.device] = (t, o.position)
+            if pos is not None:
+                self._pos[o.device] = (t, pos)
             self._last_t[row] = t
-            rings = [r for r in o.rings if r.antenna in self._ant]
-            if rings:
-                batch.append((row, rings))
+            if o.rings:
+                batch.append((row, list(o.rings)))
         if batch and tracks:
-            self._observe_batch(t, batch, tracks)
+            self._observe_batch(t, batch, tracks, xy)
 
     def _observe_batch(
-        self, t: int, batch: Sequence[tuple[int, Sequence[Ring]]], tracks: Sequence[TrackState]
+        self,
+        t: int,
+        batch: Sequence[tuple[int, Sequence[Ring]]],
+        tracks: Sequence[TrackState],
+        xy: np.ndarray,
     ) -> None:
-        """The filter step of every (observation, track) pair at once (n obs × J tracks)."""
+        """The filter step of every (observation, track) pair at once (n obs × J tracks at
+        ``xy``, shape (J, 2))."""
         p = self.params
         n, J, A = len(batch), len(tracks), len(self._ant)
         y = np.zeros((n, A))
@@ -396,7 +435,6 @@ class TemporalIdentity:
             fr, fc = np.broadcast_to(R, new.shape)[new], np.broadcast_to(C, new.shape)[new]
             self._score[fr, fc], self._m[fr, fc], self._P[fr, fc] = 0.0, self._m0, self._P0
             self._t[fr, fc], self._has[fr, fc] = t, True
-        xy = np.array([tr.xy for tr in tracks])  # (J, 2)
         d = np.maximum(np.linalg.norm(xy[:, None, :] - self._axy[None, :, :], axis=2), 0.3)
         h1 = np.broadcast_to(np.log(d) - self._L, (n, J, A))  # h = (1, log d − L)
         m = self._m[R, C]  # (n, J, A, 2)
@@ -460,6 +498,7 @@ class TemporalIdentity:
 
     def posterior(self, device: str, tracks: Sequence[TrackState]) -> dict[int | None, float]:
         """P(j | device) over the tracks' ids and None ("not tracked")."""
+        track_positions(tracks)
         M = self.scores([device], tracks) + self._position_evidence(self._now, [device], tracks)
         post = self._posterior(M)[0]
         out: dict[int | None, float] = {tr.track: float(post[j]) for j, tr in enumerate(tracks)}
@@ -473,7 +512,7 @@ class TemporalIdentity:
         p = self.params
         if p.position_weight <= 0 or not tracks:
             return 0.0
-        txy = np.array([tr.xy for tr in tracks], dtype=float)  # (J, 2)
+        txy = track_positions(tracks)  # (J, 2)
         out = np.zeros((len(devices), len(tracks)))
         rows, w = [], []
         for i, dev in enumerate(devices):
@@ -491,6 +530,7 @@ class TemporalIdentity:
 
     def assign(self, t: int, tracks: Sequence[TrackState]) -> dict[str, DeviceAssignment]:
         """The joint assignment of the active devices (see *Assignment*)."""
+        track_positions(tracks)
         devices = self.active(t)
         if not devices:
             return {}

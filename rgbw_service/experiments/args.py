@@ -1,0 +1,86 @@
+"""Checks of the experiments' arguments, run before any scene is simulated (that takes minutes).
+
+Each raises :class:`~rgbw_service.errors.InputError` naming the flag, what it expects and what
+it got; the command then exits with code 2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from rgbw_service.errors import InputError
+
+
+def check_sim(config: Mapping[str, Any], flags: Mapping[str, str]) -> None:
+    """Refuse a simulator config that ``SimConfig`` would refuse, naming the flag that set
+    each bad field (``flags``: field → flag), one line per problem."""
+    from pydantic import ValidationError
+
+    from rgbw_service.sim import SimConfig
+
+    try:
+        SimConfig.model_validate(dict(config))
+    except ValidationError as e:
+        lines = []
+        for err in e.errors(include_url=False):
+            field = str(err["loc"][0]) if err["loc"] else ""
+            where = ".".join(str(x) for x in err["loc"][1:])
+            flag = flags.get(field, field) + (f" {where}" if where else "")
+            lines.append(f"{flag}: {err['msg']} (got {err.get('input')!r})")
+        raise InputError("\n".join(lines)) from None
+
+
+def check_distinct(flag: str, values: Sequence[Any]) -> None:
+    """Refuse a value given twice (it would count its scenes twice in the averages)."""
+    seen = [v for i, v in enumerate(values) if v in values[:i]]
+    if seen:
+        raise InputError(f"{flag}: expected distinct values, got {sorted(set(seen))} twice")
+
+
+def check_positive_int(flag: str, value: int) -> None:
+    if value < 1:
+        raise InputError(f"{flag}: expected an integer ≥ 1, got {value}")
+
+
+def check_calibration_seed(calibration_seed: int, seeds: Sequence[int]) -> None:
+    """The calibration walk must not share a seed with a scored session."""
+    if calibration_seed in seeds:
+        raise InputError(
+            f"--calibration-seed: expected a seed that is not one of --seeds {list(seeds)}, "
+            f"got {calibration_seed}"
+        )
+
+
+def check_calibration_walk(args: Any) -> None:
+    """The calibration walk of ``args`` (``--preset``, ``--calibration-seconds``,
+    ``--calibration-seed``, not one of ``--seeds``), as ``rgbw experiment table1 … fig8``
+    simulate it."""
+    check_calibration_seed(args.calibration_seed, args.seeds)
+    config = {"preset": args.preset, "calibration": True, "seed": args.calibration_seed}
+    config["seconds"] = args.calibration_seconds
+    check_sim(config, {"seconds": "--calibration-seconds", "seed": "--calibration-seed"})
+
+
+def check_plot(path: Path | None) -> None:
+    """``--plot``: a format matplotlib writes, in a writable directory (None: no plot)."""
+    if path is None:
+        return
+    from rgbw_service.cli.paths import check_file_to_write
+    from rgbw_service.site.setup import check_plot_path
+
+    check_plot_path(path)
+    check_file_to_write(path, "--plot", "an image file")
+
+
+def json_safe(v: Any) -> Any:
+    """``v`` with every non-finite float as None (JSON has no NaN), keys as strings."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {str(k): json_safe(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [json_safe(x) for x in v]
+    return v
