@@ -151,3 +151,8 @@ def test_perfect_association_is_a_ceiling_of_temporal(scene: tuple[Path, Path]) 
     assert ceiling["anchors"] == real["anchors"]
     assert ceiling["accuracy"] > real["accuracy"]
     assert 0.0 < ceiling["accuracy"] <= real["carrier_tracked"] + 1e-9
+    # its accuracy by time since first heard covers every pair once, and pools to the total
+    curve = ceiling["curve"]
+    assert sum(n for *_, n in curve) == ceiling["anchors"]
+    pooled = sum(a * n for *_, a, n in curve if n) / ceiling["anchors"]
+    assert pooled == pytest.approx(ceiling["accuracy"])

@@ -60,6 +60,8 @@ PAPER_TABLE3 = {2: (61.7, 64.0), 4: (52.0, 57.2), 6: (45.6, 53.4), 8: (36.1, 45.
 """Paper Table 3: people → (greedy %, "our model" %)."""
 
 TUNING_SEEDS = frozenset(range(1, 10)) | frozenset(range(500, 504))
+PERFECT = "perfect_association"
+"""The key of the perfect-association diagnostic in ``curve`` (a ceiling, not a method)."""
 """Seeds used for tuning: 1–9 (the tracklet model), 500–503 (with real localizers, issue #5)."""
 
 
@@ -207,6 +209,13 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                     cache_dir=workdir / "detections",
                 )
                 res["perfect_association"] = pa
+                acc = curves.setdefault(PERFECT, {}).setdefault(
+                    n, [[0.0, 0.0] for _ in pa["curve"]]
+                )
+                for i, (_, _, a, cnt) in enumerate(pa["curve"]):
+                    if cnt:
+                        acc[i][0] += a * cnt
+                        acc[i][1] += cnt
                 agg.setdefault("pa.acc10", []).append(pa["accuracy_after_10s"] * pa["anchors"])
                 agg.setdefault("pa.anchors", []).append(pa["anchors"])
             res["mot"] = mot_scores((tf, r["temporal"]) for tf, r in run.frames)
@@ -292,9 +301,10 @@ def _plot(out: dict[str, Any], path: Path) -> None:
     edges = [e if e is not None else 60.0 for e in out["curve_edges_s"]]
     mids = [(a + b) / 2 for a, b in pairwise(edges)]
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for m, style in (("greedy", ":"), ("hungarian", "--"), ("temporal", "-")):
-        for n, vals in sorted(out["curve"][m].items()):
-            ax.plot(mids, [100 * v for v in vals], style, marker="o", label=f"{m}, {n} people")
+    for m, style in (("greedy", ":"), ("hungarian", "--"), ("temporal", "-"), (PERFECT, "-.")):
+        for n, vals in sorted(out["curve"].get(m, {}).items()):
+            name = "perfect association (diagnostic)" if m == PERFECT else m
+            ax.plot(mids, [100 * v for v in vals], style, marker="o", label=f"{name}, {n} people")
     ax.set_xlabel("time since the device was first heard (s)")
     ax.set_ylabel("correct assignment (%)")
     ax.set_title(f"Device assignment vs observation time ({out['detector']})")

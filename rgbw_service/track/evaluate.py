@@ -378,7 +378,8 @@ def perfect_association(
     (within 1 m; unmatched tracks are dropped), i.e. what identity would score if the tracker
     never swapped people, with the detector's positions and misses as they are.
 
-    Returns ``{"accuracy", "accuracy_after_10s", "anchors"}``."""
+    Returns ``{"accuracy", "accuracy_after_10s", "anchors", "curve"}``, ``curve`` the
+    accuracy by time since first heard (:func:`accuracy_curve`'s rows)."""
     from rgbw_service.radio.model import load_model
     from rgbw_service.radio.pipeline import WPipeline
     from rgbw_service.track.tracklets import TrackletEvents
@@ -434,4 +435,5 @@ def perfect_association(
         )
     acc, pairs = assignment_accuracy(anchors, carrier)
     acc10, _ = assignment_accuracy(anchors, carrier, first_heard=first, after_ms=AFTER_MS)
-    return {"accuracy": acc, "accuracy_after_10s": acc10, "anchors": pairs}
+    curve = accuracy_curve(anchors, IdentityRun(carrier=carrier, first_heard=first))
+    return {"accuracy": acc, "accuracy_after_10s": acc10, "anchors": pairs, "curve": curve}
