@@ -108,7 +108,7 @@ def test_rgbw_commands_report_a_session_that_cannot_open(
     argv = {
         "record": ["record", "--site", site, "-o", str(tmp_path / "rec0")],
         "replay": ["replay", str(tmp_path / "scene")],
-        "serve": ["serve", "--site", site],
+        "serve": ["serve", "--site", site, "--method", "trilateration"],
         "camera": ["camera", "--site", site, "--camera", "cam0", "--source", "0"],
     }[name]
     assert main([*argv, *_unreachable()]) == 2
@@ -119,7 +119,8 @@ def test_rgbw_commands_report_a_session_that_cannot_open(
 def test_rgbw_serve_console_script_reports_it(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert serve_cli.main(["--site", _site(tmp_path), *_unreachable()]) == 2
+    argv = ["--site", _site(tmp_path), "--method", "trilateration", *_unreachable()]
+    assert serve_cli.main(argv) == 2
     _one_error_line(capsys.readouterr().err, "rgbw-serve")
 
 
