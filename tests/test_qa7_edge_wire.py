@@ -61,7 +61,7 @@ def test_chunks_are_whole_strings_of_the_documented_characters(ident: str) -> No
     ("msg", "field"),
     [
         (FgFrame(-1, "cam0", np.zeros((2, 2), bool)), "t"),
-        (FgFrame(2**64, "cam0", np.zeros((2, 2), bool)), "t"),
+        (FgFrame(2**63, "cam0", np.zeros((2, 2), bool)), "t"),
         (FgFrame(1, "cam0", np.zeros((0, 4), bool)), "mask"),
         (FgFrame(1, "cam0", np.zeros((8193, 1), bool)), "mask"),
         (FgFrame(1, "cam/0", np.zeros((1, 1), bool)), "camera"),
@@ -75,11 +75,20 @@ def test_encoders_refuse_what_decoders_refuse(msg: codec.Message, field: str) ->
         encode(msg)
 
 
+def test_a_time_beyond_int64_is_refused_on_decode() -> None:
+    """msgpack carries up to 2⁶⁴ − 1, but rgbw's times are int64: a larger t overflowed in the
+    fuser and failed every frame after it; it is now an invalid payload (``invalid:t``)."""
+    with pytest.raises(PayloadError, match=r"^t: expected an integer ≤ 9223372036854775807"):
+        decode_fg({"t": 2**63, "camera": "c", "width": 1, "height": 1, "mask": b"\x80"})
+    with pytest.raises(PayloadError, match="^t: "):
+        decode_rss({"t": 2**64 - 1, "device": "d", "rss": {"A1": -50.0}})
+
+
 def test_edge_values_round_trip() -> None:
     big = np.zeros((codec.MAX_MASK_SIDE, codec.MAX_MASK_SIDE), bool)
     big[-1, -1] = True
     back = decode_fg(encode(FgFrame(codec.T_MAX, "cam0", big)))
-    assert back.t == 2**64 - 1 and back.mask.shape == big.shape and back.mask.sum() == 1
+    assert back.t == 2**63 - 1 and back.mask.shape == big.shape and back.mask.sum() == 1
     one = decode_fg(encode(FgFrame(0, "c", np.ones((1, 1), bool))))
     assert one.t == 0 and one.mask.tolist() == [[True]]
     s = decode_rss(encode(RssSample(T, "a4:5e:60:0d:12:9f", {"A1": math.nan, "A2": -200.0})))

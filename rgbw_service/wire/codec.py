@@ -25,8 +25,9 @@ from rgbw_service.wire.keys import check_chunk
 
 RSS_MIN_DBM = -120.0
 RSS_MAX_DBM = 0.0
-T_MAX = 2**64 - 1
-"""The largest ``t`` msgpack can carry (uint64)."""
+T_MAX = 2**63 - 1
+"""The largest ``t``, UNIX ms: what an int64 holds (rgbw computes times in numpy int64; msgpack
+could carry up to 2⁶⁴ − 1, but such a time overflowed there and failed every frame after it)."""
 MAX_MASK_SIDE = 8192
 """The largest ``width`` or ``height`` of a mask payload, pixels."""
 
@@ -64,7 +65,7 @@ Message = FgFrame | RssSample
 def _t_of(t: int) -> int:
     # refuse what the decoder would refuse, rather than write it (or fail inside msgpack)
     if isinstance(t, bool) or not 0 <= int(t) <= T_MAX:
-        raise PayloadError(f"t: expected UNIX ms, an integer in [0, 2**64 - 1], got {t!r}")
+        raise PayloadError(f"t: expected UNIX ms, an integer in [0, 2**63 - 1], got {t!r}")
     return int(t)
 
 
@@ -123,7 +124,7 @@ def unpack(data: bytes) -> Any:
         raise PayloadError(f"payload: not a msgpack object ({exc or type(exc).__name__})") from None
 
 
-def _int_field(p: Mapping[str, Any], name: str, *, lo: int = 0) -> int:
+def _int_field(p: Mapping[str, Any], name: str, *, lo: int = 0, hi: int = T_MAX) -> int:
     if name not in p:
         raise PayloadError(f"{name}: field required")
     v = p[name]
@@ -131,6 +132,8 @@ def _int_field(p: Mapping[str, Any], name: str, *, lo: int = 0) -> int:
         raise PayloadError(f"{name}: expected an integer, got {type(v).__name__} {v!r}")
     if v < lo:
         raise PayloadError(f"{name}: expected an integer ≥ {lo}, got {v}")
+    if v > hi:
+        raise PayloadError(f"{name}: expected an integer ≤ {hi}, got {v}")
     return v
 
 
