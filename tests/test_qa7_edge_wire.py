@@ -80,7 +80,7 @@ def test_a_time_beyond_int64_is_refused_on_decode() -> None:
     fuser and failed every frame after it; it is now an invalid payload (``invalid:t``)."""
     with pytest.raises(PayloadError, match=r"^t: expected an integer ≤ 9223372036854775807"):
         decode_fg({"t": 2**63, "camera": "c", "width": 1, "height": 1, "mask": b"\x80"})
-    with pytest.raises(PayloadError, match="^t: "):
+    with pytest.raises(PayloadError, match=r"^t: "):
         decode_rss({"t": 2**64 - 1, "device": "d", "rss": {"A1": -50.0}})
 
 

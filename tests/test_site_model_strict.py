@@ -79,7 +79,7 @@ def test_key_chunk_error_shows_the_value_once() -> None:
 
 @pytest.mark.parametrize("path", ["site", "cameras.0.id", "antennas.0.id"])
 def test_an_id_with_a_trailing_newline_is_refused(path: str) -> None:
-    """"lab\\n" (read from a file with its newline) is not a key chunk, as on the wire."""
+    """ "lab\\n" (read from a file with its newline) is not a key chunk, as on the wire."""
     with pytest.raises(SiteError, match="key-expression chunk"):
         parse_site(_set(_good(), path, "lab\n"), source="x.json")
 
