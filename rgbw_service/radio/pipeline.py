@@ -207,6 +207,7 @@ class WPipeline:
         # antenna index → r̂ → (B_l, B_h); (antenna index, B_l, B_h) → Ring (both bounded)
         self._bounds_cache: list[dict[float, tuple[float, float]]] = [{} for _ in self.antennas]
         self._rings: dict[tuple[int, float, float], Ring] = {}
+        self._frame_t: int | None = None  # the last frame's t
 
     def _device_state(self, dev: str) -> _DeviceState:
         st = self._state.get(dev)
@@ -434,7 +435,17 @@ class WPipeline:
         return self._frame_devices([device], t)[0]
 
     def process(self, frame: FrameBundle) -> FrameW:
-        """The W data of one frame (frames must come in time order)."""
+        """The W data of one frame (frames must come in time order: a frame before the previous
+        one, as after a camera's clock was stepped back, starts again from no device state,
+        counted as ``frame: before the previous frame, state cleared``)."""
+        if self._frame_t is not None and frame.t < self._frame_t:
+            # the devices' newest sample times are of the old time: their samples of the new
+            # time would be taken as seen until the clock is back where it was
+            self._counters["frame: before the previous frame, state cleared"] += 1
+            self._state.clear()
+            self._summed.clear()
+            self._total[:] = 0
+        self._frame_t = frame.t
         by_dev: dict[str, list[RssSample]] = {}
         for s in frame.rss:
             by_dev.setdefault(s.device, []).append(s)

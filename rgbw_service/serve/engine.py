@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import inspect
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -23,6 +24,8 @@ from rgbw_service.wire.codec import PersonOut
 
 if TYPE_CHECKING:
     from rgbw_service.radio.pipeline import WPipeline
+
+log = logging.getLogger(__name__)
 
 
 class LocalizerEngine:
@@ -107,18 +110,25 @@ class TrackingEngine:
         self.localizer = localizer
         self.w = w
         self.method = method
-        # live detections come from a real localizer: its tracker and identity parameters
-        # (docs/tracking.md), as `rgbw eval --task identity` uses for a localizer
-        self.pipeline = IdentityPipeline(
-            site,
-            w,
-            methods=(method,),  # type: ignore[arg-type]
-            tracker=LOCALIZER_TRACKING.build(),
-            params=LOCALIZER_IDENTITY,
-        )
+
+        def pipeline() -> IdentityPipeline:
+            # live detections come from a real localizer: its tracker and identity parameters
+            # (docs/tracking.md), as `rgbw eval --task identity` uses for a localizer
+            return IdentityPipeline(
+                site,
+                w,
+                methods=(method,),  # type: ignore[arg-type]
+                tracker=LOCALIZER_TRACKING.build(),
+                params=LOCALIZER_IDENTITY,
+            )
+
+        self._new_pipeline = pipeline
+        self.pipeline = pipeline()
         self._pending: tuple[Localizer, Any] | None = None
         self._lock = threading.Lock()
+        self._t: int | None = None
         self.swaps = 0
+        self.restarts = 0
 
     def offer(self, localizer: Localizer, w_pipeline: Any) -> None:
         """Hand over a localizer and a W pipeline built on a new radio model (from another
@@ -134,7 +144,23 @@ class TrackingEngine:
             self.swaps += 1
 
     def process(self, frame: FrameBundle) -> list[PersonOut]:
+        """The people of a frame. Frames come in time order; a frame before the previous one
+        (the fuser passes one on when the camera's clock was stepped back) starts the tracks
+        and identities again, as a restart of the daemon would, except that track ids go on
+        from the old ones (an LBS backend never sees one reused)."""
         self._install()
+        if self._t is not None and frame.t < self._t:
+            log.warning(
+                "frame t=%d is before the previous frame's t=%d (the camera's clock was "
+                "stepped back): tracks and identities start again",
+                frame.t,
+                self._t,
+            )
+            old = self.pipeline
+            self.pipeline = self._new_pipeline()
+            self.pipeline.tracker.continue_ids(old.tracker)
+            self.restarts += 1
+        self._t = frame.t
         det = np.asarray(self.localizer.localize(frame), dtype=float).reshape(-1, 2)
         res = self.pipeline.step(frame, det)
         return [

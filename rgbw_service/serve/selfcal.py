@@ -146,6 +146,8 @@ class SelfCalibration:
         t0 = time.monotonic()
         try:
             model = self.fit(self.site, samples)
+            # saving the model or building the engine on it may fail too (a full disk)
+            self.on_model(model)
         except Exception as exc:  # a failed refit keeps the current model
             self.counters["refit_errors"] += 1
             log.warning("self-calibration refit on %d samples failed: %s", len(samples), exc)
@@ -157,7 +159,6 @@ class SelfCalibration:
             len(self._cells),
             time.monotonic() - t0,
         )
-        self.on_model(model)
 
     def join(self, timeout: float | None = None) -> None:
         """Wait for a running refit (tests, shutdown)."""
@@ -165,7 +166,8 @@ class SelfCalibration:
             self._thread.join(timeout)
 
     def snapshot(self) -> dict[str, int]:
-        out = {f"selfcal:{k}": v for k, v in self.counters.items()}
+        # a copy first: the refit thread may add a key while the status is read
+        out = {f"selfcal:{k}": v for k, v in dict(self.counters).items()}
         out["selfcal:collected"] = len(self._kept)
         out["selfcal:cells"] = len(self._cells)
         return out

@@ -234,10 +234,14 @@ class Service:
         with self._lock:
             self._engine_ms.append(spent)
             self._engine_cpu_ms.append(cpu)
-        self.publish(frame, people)
-        if self.selfcal is not None:
-            self.selfcal.observe(frame, people)
-            self.selfcal.maybe_refit()
+        try:
+            self.publish(frame, people)
+            if self.selfcal is not None:
+                self.selfcal.observe(frame, people)
+                self.selfcal.maybe_refit()
+        except Exception as exc:  # nor must a failed put or output callback stop the thread
+            self._inc("compute_errors", 1)
+            log.exception("publishing frame t=%d failed: %s", frame.t, exc)
         return True
 
     def publish(self, frame: FrameBundle, people: list[PersonOut]) -> None:
@@ -254,7 +258,7 @@ class Service:
             self._state_occupancy = occ
             self._state_identity.update((d, (frame.t, now, data)) for d, data in ident.items())
             self._latency_ms.append(now - frame.t)
-            if frame.t - self._swept >= 10_000:
+            if not 0 <= frame.t - self._swept < 10_000:  # also when the camera's clock went back
                 self._swept = frame.t
                 # the query's clock (clock_ms at the update), not frame time: in a replay
                 # faster than real time frame time runs ahead, and the sweep would forget
@@ -316,7 +320,7 @@ class Service:
                 "cpu_mean": float(eng_cpu.mean()),
             }
         out["cpu_s"] = time.process_time()
-        if counts.get("engine_errors", 0):
+        if counts.get("engine_errors", 0) or counts.get("compute_errors", 0):
             out["health"] = "degraded"
         return out
 

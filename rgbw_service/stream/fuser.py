@@ -20,7 +20,26 @@ that is not used as it should be is counted by reason:
 - ``late_frames``: a frame older than one already released (the worker is always given the
   newest frames); dropped.
 - ``expired_rss``: a sample too old for any frame still to come (older than the newest
-  released frame's window); dropped.
+  released frame's window, or, while no frame comes, more than ``window_ms + skew_ms`` older
+  than the camera's timeline, see below); dropped. A sample taken in (and counted in ``rss``)
+  that no frame came for before it became that old (a camera down) is forgotten, and counted
+  here too.
+- ``future_rss``: a sample stamped more than ``skew_ms`` after the camera's timeline (a phone
+  or gateway whose clock is ahead); dropped, as no frame could use it before its time.
+- ``clock_steps``: a frame more than ``skew_ms`` older than its camera's newest released frame
+  (the camera's clock was stepped back, e.g. by NTP): the frames still held of the old time are
+  released at once and the camera's time starts again at this frame, instead of every frame
+  being late until the clock is back where it was; or a frame whose capture time jumped more
+  than ``skew_ms`` ahead of the arrival clock (the camera's clock stepped forward).
+
+**The camera's timeline.** Arrival minus capture time of each camera's newest frame is its
+offset; the capture time a frame arriving now would carry is the arrival clock minus that
+offset (before the first frame: minus the median delay of the recent RSS samples). Samples more
+than ``skew_ms`` ahead of it or more than ``window_ms + skew_ms`` behind it can join no frame
+to come; so the buffer stays bounded while a camera is down for minutes, and a phone whose
+clock is hours ahead does not fill it. (A replay at ``--speed`` X runs capture time X times as
+fast as the arrival clock: during a pause of the camera longer than about ``skew_ms / X``, a
+fast replay drops samples as future, a slow one as expired.)
 
 **Adaptive wait** (on by default). ``wait_ms`` is a bound, not a delay every frame pays: the
 fuser measures how late RSS samples arrive (arrival − capture time, over the last
@@ -50,6 +69,9 @@ from rgbw_service.stream.recent import RecentKeys
 from rgbw_service.wire.codec import FgFrame, Message, RssSample
 
 DEFAULT_WAIT_MS = 150
+DEFAULT_SKEW_MS = 10_000
+"""Clock differences beyond this between a camera and the phones, or a camera and itself, are
+clock faults (see the module docstring), ms."""
 _DEDUP_MEMORY = 50_000
 
 
@@ -70,6 +92,7 @@ class Fuser:
     adaptive : hold frames only as long as measured RSS delays require (see the module
         docstring); False: every frame waits ``wait_ms``
     delay_quantile, margin_ms, delay_history, min_history : the adaptive wait's estimate
+    skew_ms : the largest clock difference taken as normal, ms (> 0; see the module docstring)
     """
 
     def __init__(
@@ -83,6 +106,7 @@ class Fuser:
         margin_ms: int = 5,
         delay_history: int = 4000,
         min_history: int = 50,
+        skew_ms: int = DEFAULT_SKEW_MS,
     ) -> None:
         if window_ms <= 0:
             raise InputError(f"window_ms: expected a positive number of ms, got {window_ms}")
@@ -90,6 +114,8 @@ class Fuser:
             raise InputError(f"wait_ms: expected 0 or more ms, got {wait_ms}")
         if not 0.5 <= delay_quantile <= 1.0:
             raise InputError(f"delay_quantile: expected a value in [0.5, 1], got {delay_quantile}")
+        if skew_ms <= 0:
+            raise InputError(f"skew_ms: expected a positive number of ms, got {skew_ms}")
         self.window_ms = window_ms
         self.wait_ms = wait_ms
         self.camera = camera
@@ -97,8 +123,12 @@ class Fuser:
         self.delay_quantile = delay_quantile
         self.margin_ms = margin_ms
         self.min_history = min_history
-        self._delays: deque[int] = deque(maxlen=delay_history)
+        self.skew_ms = skew_ms
+        self._delays: deque[int] = deque(maxlen=delay_history)  # arrival − t, may be < 0
         self._delay_estimate: int | None = None
+        self._rss_offset: int | None = None  # median of ``_delays``
+        self._offset: dict[str, int] = {}  # camera → arrival − t of its newest frame taken in
+        self._now: int | None = None  # the last arrival time given
         self._delays_since_estimate = 0
         self.counters: Counter[str] = Counter()
         self._rss: list[tuple[int, int, RssSample]] = []  # sorted by (t, arrival seq)
@@ -115,21 +145,27 @@ class Fuser:
 
     def push(self, msg: Message, arrival_ms: int) -> list[FrameBundle]:
         """Add a message that arrived at ``arrival_ms``; return the frames now ready."""
+        self._now = arrival_ms
+        out: list[FrameBundle] = []
         if isinstance(msg, RssSample):
             self._note_delay(arrival_ms - msg.t)
-            self._push_rss(msg)
+            self._push_rss(msg, arrival_ms)
         elif self.camera is None or msg.camera == self.camera:
-            self._push_frame(msg, arrival_ms)
+            out = self._push_frame(msg, arrival_ms)
         else:
             self.counters["other_camera_frames"] += 1
-        return self.poll(arrival_ms)
+        return out + self.poll(arrival_ms)
 
-    def _push_rss(self, s: RssSample) -> None:
+    def _push_rss(self, s: RssSample, arrival_ms: int) -> None:
         # One key per reading (the time last: see .recent on why keys of one name never collide)
         new = {a: v for a, v in s.rss.items() if not self._duplicate("rss", s.device, a, s.t)}
-        floor = self._floor()
+        floor = self._floor(arrival_ms)
         if new and floor is not None and s.t <= floor:
             self.counters["expired_rss"] += 1
+            return
+        timeline = self._timeline(arrival_ms)
+        if new and timeline is not None and s.t > timeline[1] + self.skew_ms:
+            self.counters["future_rss"] += 1
             return
         held = self._held_sample(s.device, s.t)
         if held is not None:  # readings still held whose keys the filter has forgotten
@@ -164,11 +200,15 @@ class Fuser:
         return None
 
     def _note_delay(self, delay_ms: int) -> None:
-        self._delays.append(max(int(delay_ms), 0))
+        # kept signed for the median (the timeline before the first frame); clipped at 0 for
+        # the quantile (a phone whose clock is ahead has no negative delay)
+        self._delays.append(min(max(int(delay_ms), -(2**62)), 2**62))
         self._delays_since_estimate += 1
         due = self._delays_since_estimate >= 50 or self._delay_estimate is None
         if due and len(self._delays) >= self.min_history:
-            q = np.quantile(np.fromiter(self._delays, dtype=np.int64), self.delay_quantile)
+            arr = np.fromiter(self._delays, dtype=np.int64)
+            self._rss_offset = int(np.median(arr))
+            q = np.quantile(np.maximum(arr, 0), self.delay_quantile)
             self._delay_estimate = int(np.ceil(q))
             self._delays_since_estimate = 0
 
@@ -189,39 +229,53 @@ class Fuser:
         """Arrival-clock time at which the next held frame is due (None when none is held)."""
         return min((h.release_at for h in self._held), default=None)
 
-    def _push_frame(self, f: FgFrame, arrival_ms: int) -> None:
+    def _push_frame(self, f: FgFrame, arrival_ms: int) -> list[FrameBundle]:
+        """Take a frame in; returns the frames of its camera's old time if its clock stepped
+        back (see ``clock_steps`` in the module docstring)."""
+        out: list[FrameBundle] = []
         if self._duplicate("fg", f.camera, f.t):
             self.counters["duplicate_frames"] += 1
-            return
+            return out
         last = self._released_t.get(f.camera)
+        offset = self._offset.get(f.camera)
         if last is not None and f.t <= last:
-            self.counters["late_frames"] += 1
-            return
+            if last - f.t <= self.skew_ms:
+                self.counters["late_frames"] += 1
+                return out
+            self.counters["clock_steps"] += 1
+            held = [h for h in self._held if h.frame.camera == f.camera]
+            self._held = [h for h in self._held if h.frame.camera != f.camera]
+            out = [self._bundle(h.frame) for h in held]
+            del self._released_t[f.camera]
+        elif offset is not None and arrival_ms - f.t < offset - self.skew_ms:
+            self.counters["clock_steps"] += 1
+        self._offset[f.camera] = arrival_ms - f.t
         self.counters["frames"] += 1
         hold = self.hold_ms(arrival_ms - f.t)
         bisect.insort(self._held, _Held(f, arrival_ms + hold), key=lambda h: h.frame.t)
+        return out
 
     # -- output ---------------------------------------------------------------------------------
     def poll(self, now_ms: int) -> list[FrameBundle]:
         """Release the frames whose wait is over at ``now_ms`` (in capture-time order)."""
+        self._now = now_ms
         out: list[FrameBundle] = []
         # A frame is released once its wait is over; frames before it (in capture time) go
         # with it, so output stays in time order.
         ready = [i for i, h in enumerate(self._held) if h.release_at <= now_ms]
-        if not ready:
-            return out
-        cut = ready[-1] + 1
-        for h in self._held[:cut]:
-            out.append(self._bundle(h.frame))
-        del self._held[:cut]
-        self._prune()
+        if ready:
+            cut = ready[-1] + 1
+            for h in self._held[:cut]:
+                out.append(self._bundle(h.frame))
+            del self._held[:cut]
+        self._prune(now_ms)  # also while no frame comes (a camera down)
         return out
 
     def flush(self) -> list[FrameBundle]:
         """Release every held frame (end of stream)."""
         out = [self._bundle(h.frame) for h in self._held]
         self._held.clear()
-        self._prune()
+        self._prune(self._now)
         return out
 
     def _bundle(self, f: FgFrame) -> FrameBundle:
@@ -232,26 +286,62 @@ class Fuser:
         self.counters["released_frames"] += 1
         return FrameBundle(t=f.t, camera=f.camera, mask=f.mask, rss=rss, window_ms=self.window_ms)
 
-    def _floor(self) -> int | None:
+    def _timeline(self, now_ms: int | None) -> tuple[int, int] | None:
+        """The lowest and highest capture time a frame arriving at ``now_ms`` would carry, over
+        the cameras (the arrival clock minus each camera's offset; before the first frame,
+        minus the RSS samples' median delay); None while neither is known."""
+        offsets = list(self._offset.values())
+        if not offsets and self._rss_offset is not None:
+            offsets = [self._rss_offset]
+        if now_ms is None or not offsets:
+            return None
+        return now_ms - max(offsets), now_ms - min(offsets)
+
+    def _floor(self, now_ms: int | None) -> int | None:
         """Samples at or before this time can join no frame still to come (None: all can).
 
         A frame still to come is either held (t ≥ the oldest held) or not yet arrived, and then
-        newer than its camera's last released frame (older ones are dropped as late).
+        newer than its camera's last released frame (older ones are dropped as late) and not
+        more than ``skew_ms`` older than its camera's timeline (the camera's clock stepped).
         """
         candidates = [h.frame.t for h in self._held[:1]]
-        if self._released_t:
-            candidates.append(min(self._released_t.values()) + 1)
+        if now_ms is None:
+            candidates += [t + 1 for t in self._released_t.values()]
+        else:  # every camera released has an offset (set when its frames were taken in)
+            offsets = self._offset or ({} if self._rss_offset is None else {"": self._rss_offset})
+            for cam, offset in offsets.items():
+                soonest = now_ms - offset - self.skew_ms
+                if cam in self._released_t:
+                    soonest = max(soonest, self._released_t[cam] + 1)
+                candidates.append(soonest)
         if not candidates:
             return None
         return min(candidates) - self.window_ms
 
-    def _prune(self) -> None:
-        """Forget samples no frame still to come can use."""
-        floor = self._floor()
-        if floor is not None:
-            del self._rss[: bisect.bisect_right(self._rss, floor, key=lambda e: e[0])]
+    def _prune(self, now_ms: int | None) -> None:
+        """Forget samples no frame still to come can use; those newer than every frame released
+        were in no frame's window (no frame came for them: a camera down) and count as
+        ``expired_rss``."""
+        floor = self._floor(now_ms)
+        if floor is None or not self._rss or self._rss[0][0] > floor:
+            return
+        cut = bisect.bisect_right(self._rss, floor, key=lambda e: e[0])
+        newest = max(self._released_t.values(), default=None)
+        used = (
+            0
+            if newest is None
+            else bisect.bisect_right(self._rss, newest, 0, cut, key=lambda e: e[0])
+        )
+        if cut > used:
+            self.counters["expired_rss"] += cut - used
+        del self._rss[:cut]
 
     @property
     def pending(self) -> int:
         """Frames held, waiting."""
         return len(self._held)
+
+    @property
+    def held_rss(self) -> int:
+        """RSS samples held for the frames to come."""
+        return len(self._rss)

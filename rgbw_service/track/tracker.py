@@ -107,6 +107,11 @@ class Tracker:
         self._t: int | None = None
         self._next_id = 0
 
+    def continue_ids(self, other: Tracker) -> None:
+        """Number this tracker's new tracks after ``other``'s, so that ids stay unique when
+        this tracker replaces it (a restart after the camera's clock stepped back)."""
+        self._next_id = max(self._next_id, other._next_id)
+
     def update(self, t: int, detections: np.ndarray) -> list[TrackState]:
         """Advance to frame time ``t`` (UNIX ms) with this frame's detections.
 
