@@ -258,3 +258,30 @@ def test_the_new_counters_are_documented() -> None:
     text = (Path(__file__).resolve().parents[1] / "docs" / "protocol.md").read_text("utf-8")
     documented = set(re.findall(r"`([a-z_]+(?::[a-z_<>]+)?)`", text))
     assert {"fuser:future_rss", "fuser:clock_steps", "compute_errors"} <= documented
+
+
+def test_health_recovers_once_the_last_error_is_old() -> None:
+    """One transient error marks the daemon degraded for HEALTH_WINDOW_MS, not for ever; the
+    counter stays, and ``last_error`` says when it was."""
+    from rgbw_service.serve.service import HEALTH_WINDOW_MS
+
+    clock = Clock(T)
+    fail = [True]
+
+    def on_output(frame: FrameBundle, people: list[PersonOut], now: int) -> None:
+        if fail[0]:
+            fail[0] = False
+            raise RuntimeError("once")
+
+    svc, _ = _service(clock, on_output=on_output)
+    assert svc.snapshot()["health"] == "ok" and "last_error" not in svc.snapshot()
+    _frame(svc, clock.t, clock.t)
+    _run(svc)
+    snap = svc.snapshot()
+    assert snap["health"] == "degraded" and snap["last_error"] == T
+    clock.t = T + HEALTH_WINDOW_MS
+    assert svc.snapshot()["health"] == "degraded"
+    clock.t = T + HEALTH_WINDOW_MS + 1
+    snap = svc.snapshot()
+    assert snap["health"] == "ok" and snap["counters"]["compute_errors"] == 1
+    assert snap["last_error"] == T

@@ -38,6 +38,10 @@ from rgbw_service.wire.codec import FgFrame, PersonOut, RssSample
 
 DEFAULT_IDENTITY_TTL_MS = 3_600_000
 """How long the identity state keeps a device after its last update (1 h)."""
+HEALTH_WINDOW_MS = 300_000
+"""The status says ``"degraded"`` while the last engine or compute error is at most this old (by
+``clock_ms``), ms: one transient error does not mark the daemon for the rest of its life."""
+
 
 INVALID_FIELDS = frozenset(
     {"key", "site", "camera", "device", "t", "width", "height", "mask", "rss", "payload"}
@@ -128,6 +132,7 @@ class Service:
         self._state_identity: dict[str, tuple[int, int, bytes]] = {}
         self.identity_ttl_ms = int(identity_ttl_ms)
         self._swept = 0
+        self._last_error_ms: int | None = None  # clock_ms at the last engine or compute error
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
         self._occupancy_key = keys.occupancy(site.site)
@@ -227,6 +232,7 @@ class Service:
             people = self.engine.process(frame)
         except Exception as exc:  # one bad frame must not stop the service
             self._inc("engine_errors", 1)
+            self._last_error_ms = self.clock_ms()
             log.exception("engine failed on frame t=%d: %s", frame.t, exc)
             return True
         spent = 1e3 * (time.perf_counter() - t0)
@@ -241,6 +247,7 @@ class Service:
                 self.selfcal.maybe_refit()
         except Exception as exc:  # nor must a failed put or output callback stop the thread
             self._inc("compute_errors", 1)
+            self._last_error_ms = self.clock_ms()
             log.exception("publishing frame t=%d failed: %s", frame.t, exc)
         return True
 
@@ -320,8 +327,11 @@ class Service:
                 "cpu_mean": float(eng_cpu.mean()),
             }
         out["cpu_s"] = time.process_time()
-        if counts.get("engine_errors", 0) or counts.get("compute_errors", 0):
-            out["health"] = "degraded"
+        last = self._last_error_ms
+        if last is not None:
+            out["last_error"] = last
+            if self.clock_ms() - last <= HEALTH_WINDOW_MS:
+                out["health"] = "degraded"
         return out
 
     # -- threads --------------------------------------------------------------------------------
