@@ -285,3 +285,26 @@ def test_health_recovers_once_the_last_error_is_old() -> None:
     snap = svc.snapshot()
     assert snap["health"] == "ok" and snap["counters"]["compute_errors"] == 1
     assert snap["last_error"] == T
+
+
+def test_an_ingest_error_is_counted_and_the_thread_goes_on(monkeypatch: Any) -> None:
+    """A bug met by one message (here: the fuser raising once) is counted as ingest_errors
+    and marks health degraded; the messages after it are still taken in."""
+    clock = Clock(T)
+    svc, _ = _service(clock)
+    real = svc.fuser.push
+    calls = [0]
+
+    def push(msg: Any, arrival: int) -> Any:
+        calls[0] += 1
+        if calls[0] == 1:
+            raise RuntimeError("boom")
+        return real(msg, arrival)
+
+    monkeypatch.setattr(svc.fuser, "push", push)
+    for k in range(3):
+        _frame(svc, T + 66 * k, T + 66 * k)
+    assert svc.ingest_step() == 3  # used to raise out of ingest_step: the thread ended
+    snap = svc.snapshot()
+    assert snap["counters"]["ingest_errors"] == 1 and snap["health"] == "degraded"
+    assert snap["counters"]["fuser:frames"] == 2

@@ -39,8 +39,8 @@ from rgbw_service.wire.codec import FgFrame, PersonOut, RssSample
 DEFAULT_IDENTITY_TTL_MS = 3_600_000
 """How long the identity state keeps a device after its last update (1 h)."""
 HEALTH_WINDOW_MS = 300_000
-"""The status says ``"degraded"`` while the last engine or compute error is at most this old (by
-``clock_ms``), ms: one transient error does not mark the daemon for the rest of its life."""
+"""The status says ``"degraded"`` while the last engine, compute or ingest error is at most this
+old (by ``clock_ms``), ms: one transient error does not mark the daemon for the rest of its life."""
 
 
 INVALID_FIELDS = frozenset(
@@ -132,7 +132,7 @@ class Service:
         self._state_identity: dict[str, tuple[int, int, bytes]] = {}
         self.identity_ttl_ms = int(identity_ttl_ms)
         self._swept = 0
-        self._last_error_ms: int | None = None  # clock_ms at the last engine or compute error
+        self._last_error_ms: int | None = None  # clock_ms at the last engine/compute/ingest error
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
         self._occupancy_key = keys.occupancy(site.site)
@@ -202,10 +202,15 @@ class Service:
             item = None
         while item is not None:
             key, payload, arrival = item
-            msg = self._decode(key, payload)
-            if msg is not None:
-                for b in self.fuser.push(msg, arrival):
-                    self.slot.put(b)
+            try:
+                msg = self._decode(key, payload)
+                if msg is not None:
+                    for b in self.fuser.push(msg, arrival):
+                        self.slot.put(b)
+            except Exception as exc:  # a bug met by one message must not stop the ingest thread
+                self._inc("ingest_errors", 1)
+                self._last_error_ms = self.clock_ms()
+                log.exception("ingesting a message on %s failed: %s", key, exc)
             n += 1
             try:
                 item = self.inbox.get_nowait()
