@@ -289,3 +289,16 @@ def test_run_recording_checks_the_methods_before_localizing(
     rec: Any = SimpleNamespace(site=default_site(), has_truth=True, directory=tmp_path)
     with pytest.raises(InputError, match=r"^method: expected one of"):
         evaluate.run_recording(rec, model=tmp_path / "m.json", methods=("best",))  # type: ignore[arg-type]
+
+
+@pytest.mark.usefixtures("no_simulation")
+def test_perfect_association_says_that_param_does_not_apply_to_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["experiment", "table3", "--people", "2", "--seeds", "1000", "--param", "memory_s=5"]
+    with pytest.raises(AssertionError, match="a scene was simulated"):
+        main([*argv, "--perfect-association", "--workdir", str(tmp_path / "w")])
+    assert "--param applies to the methods only" in capsys.readouterr().err
+    with pytest.raises(AssertionError, match="a scene was simulated"):
+        main([*argv, "--workdir", str(tmp_path / "w2")])
+    assert "--param applies" not in capsys.readouterr().err

@@ -28,6 +28,7 @@ import argparse
 import dataclasses
 import json
 import math
+import sys
 import tempfile
 from itertools import pairwise
 from pathlib import Path
@@ -142,6 +143,12 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     check_distinct("--seeds", args.seeds)
     check_detector(args.detector)
     params = with_overrides(identity_for(args.detector), args.param)
+    if args.param and args.perfect_association:
+        print(
+            "rgbw experiment table3: note: --perfect-association runs temporal with the clean "
+            "parameters (CLEAN_IDENTITY); --param applies to the methods only",
+            file=sys.stderr,
+        )
     crowd = crowd_overrides(args.preset, args.crowd)
     crowd_block = None
     if crowd:  # the preset's crowd with the overrides
@@ -333,7 +340,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also score temporal on the tracks relabelled by the truth person each is matched "
         "to: a diagnostic ceiling (reads the truth, not a method), what identity would reach "
-        "if the tracker never swapped people",
+        "if the tracker never swapped people (with the clean temporal parameters, whatever "
+        "--param says)",
     )
     p.add_argument(
         "--param",
