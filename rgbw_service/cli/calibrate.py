@@ -15,7 +15,8 @@ from typing import Any
 
 from rgbw_service.cli.paths import check_out
 from rgbw_service.errors import InputError
-from rgbw_service.radio.model import ModelParams, fit_model
+from rgbw_service.radio.model import fit_model
+from rgbw_service.radio.params import ModelParams
 from rgbw_service.radio.samples import labelled_samples
 from rgbw_service.recording.reader import Recording
 

@@ -32,7 +32,8 @@ import numpy as np
 
 from rgbw_service.errors import ModelError
 from rgbw_service.radio.arrays import field, pack_array, unpack_array
-from rgbw_service.radio.model import NOISE_MODES, ModelParams, RadioModel
+from rgbw_service.radio.model import NOISE_MODES, RadioModel
+from rgbw_service.radio.params import ModelParams
 from rgbw_service.radio.rbf import RbfMachine
 from rgbw_service.site.model import Site
 
