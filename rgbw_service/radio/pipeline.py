@@ -23,24 +23,31 @@ over their images. A device whose window holds the same readings as at the previ
 keeps its previous :class:`DeviceW` (same rings, image and position). The SVM/SVR functions
 give a reading the same value alone or in a batch (:meth:`RbfMachine.decision_rows`), so the
 output is the one of scoring device by device (``tests/test_radio_equivalence.py``).
+
+The per-device state and its r̂ are in :mod:`.device_state`, the batched ring images and
+centres of mass in :mod:`.ring_images`, the output types :class:`DeviceW` and :class:`FrameW`
+in :mod:`.wdata` (all importable from here as before).
 """
 
 from __future__ import annotations
 
 import logging
-from bisect import bisect_right
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
 from rgbw_service.errors import InputError
+from rgbw_service.radio.device_state import MIN_RINGS as MIN_RINGS
+from rgbw_service.radio.device_state import DeviceState, window_radii
 from rgbw_service.radio.model import NoiseMode, RadioModel
 from rgbw_service.radio.pathloss import closed_form_radius
+from rgbw_service.radio.ring_images import centers_of_mass, device_images
 from rgbw_service.radio.rings import Ring, RingRasterizer
 from rgbw_service.radio.samples import clean_sample, rss_matrix
+from rgbw_service.radio.wdata import DeviceW as DeviceW
+from rgbw_service.radio.wdata import FrameW as FrameW
 from rgbw_service.site.grid import GroundGrid
 from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import FrameBundle
@@ -48,7 +55,6 @@ from rgbw_service.wire.codec import RssSample
 
 log = logging.getLogger(__name__)
 
-MIN_RINGS = 2
 FORGET_MS = 30_000
 """A device not heard for this long is forgotten (its history is dropped)."""
 NOISE_THRESHOLD = 1.0
@@ -59,80 +65,6 @@ FIXED_HALF_WIDTH_M = 0.5
 """Half-width of uncorrected rings (no model: no fitted bounds)."""
 BOUNDS_CACHE = 4096
 """Distinct r̂ per antenna whose bounds are kept (the cache starts again beyond this)."""
-
-
-@dataclass(frozen=True)
-class DeviceW:
-    """The W data of one device at one frame.
-
-    Attributes
-    ----------
-    device : device id
-    rings : the rings of its clean antennas (may be empty)
-    image : uint8 ndarray of shape (ny, nx), the pixel-wise sum of ``rings``
-    position : W-only position (x, y), metres: centre of mass of the ring intersection, or
-        None with fewer than two rings
-    error_m : weighted RMS size of that intersection, metres (None without a position)
-    radii : antenna → the radius the ring is drawn around (r̂, or r when uncorrected)
-    """
-
-    device: str
-    rings: tuple[Ring, ...]
-    image: np.ndarray
-    position: tuple[float, float] | None
-    error_m: float | None
-    radii: Mapping[str, float] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class FrameW:
-    """The W data of a frame: every device heard in the window and W of Eq. 7.
-
-    ``image`` is a float32 ndarray of shape (ny, nx), the sum of the devices' images.
-    """
-
-    t: int
-    devices: tuple[DeviceW, ...]
-    image: np.ndarray
-
-
-@dataclass
-class _DeviceState:
-    """What :class:`WPipeline` keeps of one device.
-
-    ``t``, ``r``, ``score`` are the readings not yet out of the window, in time order: times
-    (k,), corrected radii (k, α) and SVM decision values (k, α); ``base`` is the serial number
-    of row 0 (rows are numbered from the device's first reading on, so that a window's rows
-    are named by a pair of serials). ``hist_t``, ``hist_r`` are the last L−1 readings of Eq. 4
-    (times, and radii rows of shape (α,)). ``key`` names the rows of ``cached``, the device's
-    last answer, and ``note`` the counter it added.
-    """
-
-    n_antennas: int
-    last_t: int = -(2**62)
-    hist_t: list[int] = field(default_factory=list)
-    hist_r: list[np.ndarray] = field(default_factory=list)
-    t: list[int] = field(default_factory=list)
-    r: np.ndarray = field(init=False)
-    score: np.ndarray = field(init=False)
-    base: int = 0
-    key: tuple[int, int] | None = None
-    cached: DeviceW | None = None
-    note: str | None = None
-
-    def __post_init__(self) -> None:
-        self.r = np.zeros((0, self.n_antennas))
-        self.score = np.zeros((0, self.n_antennas))
-
-    def window(self, t: int, window_ms: int) -> int:
-        """Drop the readings at or before ``t − window_ms``; the number of rows at or before
-        ``t`` (the window (t − window, t] is rows [0, that))."""
-        lo = bisect_right(self.t, t - window_ms)
-        if lo:
-            self.t = self.t[lo:]
-            self.r, self.score = self.r[lo:], self.score[lo:]
-            self.base += lo
-        return bisect_right(self.t, t)
 
 
 def _sample_time(s: RssSample) -> int:
@@ -200,7 +132,7 @@ class WPipeline:
         self._rss0 = np.array([a.rss0 for a in site.antennas], dtype=float)
         self._beta = np.array([a.beta for a in site.antennas], dtype=float)
         self._lags = model.params.lags_of(temporal) if model is not None else 1
-        self._state: dict[str, _DeviceState] = {}
+        self._state: dict[str, DeviceState] = {}
         self._counters: Counter[str] = Counter()
         self._total = np.zeros(self.grid.shape, dtype=np.int32)  # Σ of ``_summed`` images
         self._summed: dict[str, np.ndarray] = {}
@@ -209,10 +141,10 @@ class WPipeline:
         self._rings: dict[tuple[int, float, float], Ring] = {}
         self._frame_t: int | None = None  # the last frame's t
 
-    def _device_state(self, dev: str) -> _DeviceState:
+    def _device_state(self, dev: str) -> DeviceState:
         st = self._state.get(dev)
         if st is None:
-            st = self._state[dev] = _DeviceState(len(self.antennas))
+            st = self._state[dev] = DeviceState(len(self.antennas))
         return st
 
     @property
@@ -221,7 +153,7 @@ class WPipeline:
         return dict(self._counters)
 
     # -- per sample ---------------------------------------------------------------------------
-    def _ingest(self, batch: list[tuple[_DeviceState, list[RssSample]]]) -> None:
+    def _ingest(self, batch: list[tuple[DeviceState, list[RssSample]]]) -> None:
         """Radii (Eq. 3, §3.1) and SVM scores (Eq. 4, §3.2) of the new clean samples of
         several devices at once; appends them to each device's state."""
         rows = [s for _, kept in batch for s in kept]
@@ -266,42 +198,16 @@ class WPipeline:
             at += k
 
     # -- per frame ----------------------------------------------------------------------------
-    def _radii(self, states: list[tuple[_DeviceState, int]]) -> np.ndarray:
+    def _radii(self, states: list[tuple[DeviceState, int]]) -> np.ndarray:
         """One radius per antenna per device (NaN: none clean) from the first ``n`` readings
-        of each (state, n): ndarray of shape (n_devices, α)."""
-        D, A = len(states), len(self.antennas)
-        kmax = max((n for _, n in states), default=0)
-        if kmax == 0:
-            return np.full((D, A), np.nan)
-        R = np.full((D, kmax, A), np.nan)
-        S = np.full((D, kmax, A), np.inf)
-        for i, (st, n) in enumerate(states):
-            R[i, :n], S[i, :n] = st.r[:n], st.score[:n]
-        S = np.where(np.isfinite(R), S, np.inf)
-        clean = self.threshold >= S  # (D, k, α)
-        if self.fallback:
-            for d in np.flatnonzero(np.count_nonzero(clean.any(axis=1), axis=1) < MIN_RINGS):
-                if states[d][1] == 0:
-                    continue
-                # Too few clean antennas: also trust the least suspicious readings of the
-                # antennas with the lowest noise score, until MIN_RINGS antennas are left.
-                c, Si = clean[d], S[d]
-                best = Si.min(axis=0)
-                for j in np.argsort(best, kind="stable"):
-                    if np.count_nonzero(c.any(axis=0)) >= MIN_RINGS or not np.isfinite(best[j]):
-                        break
-                    c[:, j] |= Si[:, j] == best[j]
-        count = clean.sum(axis=1)  # (D, α)
-        if self.aggregate == "latest":
-            last = kmax - 1 - np.argmax(clean[:, ::-1, :], axis=1)
-            out = np.take_along_axis(R, last[:, None, :], axis=1)[:, 0, :]
-        else:
-            # median of the clean readings: the middle one, or the mean of the two middle ones
-            V = np.sort(np.where(clean, R, np.nan), axis=1)  # NaN last
-            lo = np.take_along_axis(V, np.maximum(count - 1, 0)[:, None, :] // 2, axis=1)[:, 0]
-            hi = np.take_along_axis(V, (count // 2)[:, None, :], axis=1)[:, 0]
-            out = np.where(count % 2 == 1, lo, (lo + hi) / 2)
-        return np.where(count > 0, out, np.nan)
+        of each (state, n): ndarray of shape (n_devices, α) (:func:`window_radii`)."""
+        return window_radii(
+            states,
+            len(self.antennas),
+            threshold=self.threshold,
+            fallback=self.fallback,
+            aggregate=self.aggregate,
+        )
 
     def _bounds(self, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """[B_l, B_h] of every finite radius (Eq. 5; NaN elsewhere), one call per antenna:
@@ -336,28 +242,10 @@ class WPipeline:
         return lo, hi
 
     def _images(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """Ring images of devices with bounds (n_devices, α) (NaN: no ring), as
-        :meth:`RingRasterizer.device_image` draws them: uint8 ndarray (n_devices, ny, nx)."""
-        D = lo.shape[0]
-        out = np.zeros((D, *self.grid.shape), dtype=np.uint8)
-        w = self.rasterizer.min_width
-        # The distance maps are float32. The fitted bounds are compared at float32 (they reach
-        # the rasterizer as Python floats), the fixed-width ones at float64 (numpy scalars).
-        cmp = np.float32 if self.model is not None and self.correction else np.float64
-        for j in range(len(self.antennas)):
-            ok = np.flatnonzero(np.isfinite(lo[:, j]))
-            if not ok.size:
-                continue
-            a, b = lo[ok, j], hi[ok, j]
-            # rings narrower than the grid step are widened about their middle
-            mid = 0.5 * (a + b)
-            narrow = b - a < w
-            a = np.where(narrow, np.maximum(mid - w / 2, 0.0), a).astype(cmp)
-            b = np.where(narrow, mid + w / 2, b).astype(cmp)
-            d = self.rasterizer.distance_map(float(self._axy[j, 0]), float(self._axy[j, 1]))
-            out[ok] += (d >= a[:, None, None]) & (d <= b[:, None, None])
-        out.setflags(write=False)
-        return out
+        """Ring images of devices with bounds (n_devices, α) (NaN: no ring): uint8 ndarray
+        (n_devices, ny, nx) (:func:`device_images`)."""
+        fitted = self.model is not None and self.correction
+        return device_images(self.rasterizer, self._axy, lo, hi, fitted=fitted)
 
     def _ring(self, j: int, lo: float, hi: float) -> Ring:
         """Antenna ``j``'s ring [lo, hi] (one shared immutable object per distinct ring)."""
@@ -371,7 +259,7 @@ class WPipeline:
             )
         return ring
 
-    def _devices(self, todo: list[tuple[str, _DeviceState, int]]) -> list[DeviceW]:
+    def _devices(self, todo: list[tuple[str, DeviceState, int]]) -> list[DeviceW]:
         """The W data of devices whose windows are the first ``n`` rows of their states."""
         radii = self._radii([(st, n) for _, st, n in todo])
         lo, hi = self._bounds(radii)
@@ -382,7 +270,7 @@ class WPipeline:
         centres = dict(
             zip(
                 located.tolist(),
-                _centers(self.grid, images[located], self.levels),
+                centers_of_mass(self.grid, images[located], self.levels),
                 strict=True,
             )
         )
@@ -411,7 +299,7 @@ class WPipeline:
     def _frame_devices(self, devices: list[str], t: int) -> tuple[DeviceW, ...]:
         """The W data of known devices at time ``t``, reusing a device's last answer when its
         window holds the same readings."""
-        todo: list[tuple[str, _DeviceState, int]] = []
+        todo: list[tuple[str, DeviceState, int]] = []
         for dev in devices:
             st = self._device_state(dev)
             n = st.window(t, self.window_ms)
@@ -449,7 +337,7 @@ class WPipeline:
         by_dev: dict[str, list[RssSample]] = {}
         for s in frame.rss:
             by_dev.setdefault(s.device, []).append(s)
-        batch: list[tuple[_DeviceState, list[RssSample]]] = []
+        batch: list[tuple[DeviceState, list[RssSample]]] = []
         for dev, samples in by_dev.items():
             st = self._device_state(dev)
             last = st.last_t
@@ -478,51 +366,4 @@ class WPipeline:
         return FrameW(frame.t, devices, self._total.astype(np.float32))
 
 
-def _centers(
-    grid: GroundGrid, images: np.ndarray, levels: int
-) -> list[tuple[tuple[float, float], float] | None]:
-    """:func:`~rgbw_service.radio.rings.center_of_mass_spread` of every image of ``images``
-    (uint8 ndarray of shape (n, ny, nx)), with the same bits.
-
-    The intersection cells of all images are found in one pass, in each image's row-major
-    order (the order of ``np.nonzero``). The weights are whole numbers, so their sums are exact
-    in any order (one ``bincount``); the three dot products of an image are the same ``np.dot``
-    calls on the same values as image by image, and the rest is elementwise."""
-    n = images.shape[0]
-    if n == 0:
-        return []
-    if levels < 1:
-        raise InputError(f"levels: expected ≥ 1, got {levels}")
-    ny, nx = grid.shape
-    cells = ny * nx
-    k = images.reshape(n, cells).max(axis=1)
-    # cells covered by at least max(2, k − levels + 1) rings: none when k < 2
-    floor = np.maximum(k.astype(np.int64) - levels + 1, 2).astype(images.dtype)
-    idx = np.flatnonzero(images >= floor[:, None, None])
-    ends = np.searchsorted(idx, cells * np.arange(1, n + 1)).tolist()
-    cell = idx % cells
-    # footnote 1: weights = number of overlapping rings at each cell
-    w = images.reshape(-1)[idx].astype(float)
-    px, py = np.tile(grid.xs, ny)[cell], np.repeat(grid.ys, nx)[cell]
-    sw = np.bincount(idx // cells, weights=w, minlength=n).tolist()
-    spans: list[tuple[int, int, int]] = []  # image, first cell, end
-    xy: list[tuple[float, float]] = []
-    start = 0
-    for i, end in enumerate(ends):
-        if end > start:
-            wi = w[start:end]
-            x = float(np.dot(px[start:end], wi) / sw[i])
-            y = float(np.dot(py[start:end], wi) / sw[i])
-            spans.append((i, start, end))
-            xy.append((x, y))
-        start = end
-    out: list[tuple[tuple[float, float], float] | None] = [None] * n
-    if not spans:
-        return out
-    counts = [e - b for _, b, e in spans]
-    cx = np.repeat([p[0] for p in xy], counts)
-    cy = np.repeat([p[1] for p in xy], counts)
-    d2 = (px - cx) ** 2 + (py - cy) ** 2
-    for (i, b, e), p in zip(spans, xy, strict=True):
-        out[i] = (p, float(np.sqrt(np.dot(d2[b:e], w[b:e]) / sw[i])))
-    return out
+_centers = centers_of_mass  # its name here before it moved (the tests use it)

@@ -24,7 +24,8 @@ from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import FrameBundle
 from rgbw_service.track.identity.anchor import AnchorAssigner
 from rgbw_service.track.identity.base import DeviceAssignment, WObservation
-from rgbw_service.track.identity.temporal import TemporalIdentity, TemporalParams
+from rgbw_service.track.identity.params import TemporalParams
+from rgbw_service.track.identity.temporal import TemporalIdentity
 from rgbw_service.track.output import DeviceRelinker, PersonRecord, person_records
 from rgbw_service.track.tracker import Tracker, TrackState
 

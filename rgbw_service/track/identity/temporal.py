@@ -8,25 +8,10 @@ its radii follow the track's distances to the antennas, evidence is accumulated 
 tracklet's life and carried across tracklets along the segmenter's links, and the devices are
 assigned jointly with exclusivity.
 
-Ring response (per device, chain and antenna a)
-    With r̂ the ring's mid-radius (B_l + B_h)/2 and d the track's ground distance to the
-    antenna,
-
-    .. math:: \log \hat r_t = \theta_0 + \theta_1 (\log d_t - L) + e_t, \qquad
-              e_t \sim \mathcal N(0, \sigma_0^2 + (h_t / \hat r_t)^2)
-
-    where h = (B_h − B_l)/2 is the ring's half-width (its error bound, Eq. 5) and L the log of
-    the site's half diagonal. θ = (θ₀, θ₁) is unknown per (device, antenna): a Gaussian prior
-    N(μ_θ, Σ_θ), a random walk of θ₀ with variance q per second (slow shadowing), updated by a
-    Kalman filter along the chain. The score is the filter's predictive log-likelihood, i.e.
-    the marginal likelihood of the radii given the trajectory with θ integrated out:
-
-    .. math:: \log p(\hat r_t \mid \text{past}, d_t) = \sum_a \log\left[(1-\varepsilon)
-              \mathcal N(\log\hat r_{t,a}; h_{t,a}^\top m_a, h_{t,a}^\top P_a h_{t,a} + s^2)
-              + \varepsilon / W\right]
-
-    with an outlier floor ε / W (W = width of the log-radius range) for readings the noise
-    classifier let pass; the filter update is weighted by the inlier posterior.
+Ring response
+    Each ring's log mid-radius follows the log of the track's distance to its antenna, with
+    θ per (device, antenna) integrated out by a Kalman filter: see :mod:`.ring_filter`, whose
+    predictive log-likelihood log p(o | j) is the score of observation o under track j.
 
 Evidence
     Observation o of device i adds to the open tracklet of each confirmed track j
@@ -46,7 +31,8 @@ Chains
 Where the device is now (``position_weight`` β > 0)
     The chain score is what a device *did*; with a real localizer's broken, mixed tracks it
     is short and impure. The device's latest W-only position wᵢ (centre of mass of its rings,
-    at most ``position_ms`` old) adds the paper's anchor evidence, on the same relative scale:
+    at most ``position_ms`` old) adds the paper's anchor evidence, on the same relative scale
+    (:mod:`.position`):
 
     .. math:: M_{ij} = S_{ij} + \beta \left[\log \mathcal N(t_j; w_i, \sigma_w^2 I)
               - \log \tfrac1J \textstyle\sum_{j'} \mathcal N(t_{j'}; w_i, \sigma_w^2 I)\right]
@@ -62,7 +48,6 @@ Assignment (on M; M = S when β = 0)
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -77,95 +62,15 @@ from rgbw_service.track.identity.base import (
     track_positions,
     w_position,
 )
+from rgbw_service.track.identity.numeric import logsumexp as logsumexp
+from rgbw_service.track.identity.params import TemporalParams as TemporalParams
+from rgbw_service.track.identity.position import position_evidence
+from rgbw_service.track.identity.ring_filter import _LOG2PI as _LOG2PI
+from rgbw_service.track.identity.ring_filter import filter_step, regressor, ring_readings
 from rgbw_service.track.tracker import TrackState
 from rgbw_service.track.tracklets import Tracklet, TrackletEvents
 
 _BIG = 1e9
-_LOG2PI = float(np.log(2.0 * np.pi))
-
-
-def logsumexp(a: np.ndarray, axis: int | None = None, keepdims: bool = False) -> np.ndarray:
-    """log Σ exp(a) along ``axis``, stable (scipy's version costs ~0.1 ms a call)."""
-    a = np.asarray(a, dtype=float)
-    m = np.max(a, axis=axis, keepdims=True)
-    out: np.ndarray = np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True)) + m
-    if keepdims:
-        return out
-    return np.squeeze(out, axis=axis) if axis is not None else out.reshape(())
-
-
-@dataclass(frozen=True)
-class TemporalParams:
-    """Parameters of the temporal model (defaults chosen on the tuning seeds only, see
-    ``docs/tracking.md``).
-
-    Attributes
-    ----------
-    prior_offset_sd : sd of θ₀ around L (log radius at the half diagonal)
-    prior_slope, prior_slope_sd : mean and sd of θ₁ (1 for an unbiased radius)
-    offset_walk : q, variance growth of θ₀ per second
-    noise_sd : σ₀, log-radius noise beyond the ring's own half-width
-    outlier : ε, share of outlying readings
-    evidence_weight : γ
-    memory_s : τ, s
-    switch_penalty, rebirth_penalty, second_device_penalty : c_sw, c_rb, c₂ in nats
-    min_score : m₀, nats
-    null_prior : π₀
-    active_ms : a device not heard for this long is dropped from the assignment, ms
-    relink_ms : evidence on a tracklet that died is kept this long (for rebirth links), ms
-    position_weight, position_sd, position_ms : β, σ_w (m) and the oldest usable wᵢ (ms)
-    confidence_temperature : T, the reported confidence is the posterior of M / T (T > 1
-        flattens it; the assignment itself uses M): a calibration of the confidence
-    forget_ms : a device not heard for this long is forgotten (its row is reused), ms: its
-        scores have decayed by e^(−forget_ms/τ) by then; bounds the state when phones change
-        their addresses
-    """
-
-    prior_offset_sd: float = 0.25
-    prior_slope: float = 0.75
-    prior_slope_sd: float = 0.35
-    offset_walk: float = 0.002
-    noise_sd: float = 0.25
-    outlier: float = 0.05
-    evidence_weight: float = 0.5
-    memory_s: float = 20.0
-    switch_penalty: float = 2.0
-    rebirth_penalty: float = 1.0
-    second_device_penalty: float = 3.0
-    min_score: float = 0.0
-    null_prior: float = 0.1
-    active_ms: int = 5000
-    relink_ms: int = 30_000
-    position_weight: float = 0.0
-    position_sd: float = 1.0
-    position_ms: int = 1500
-    confidence_temperature: float = 1.0
-    forget_ms: int = 600_000
-
-    def __post_init__(self) -> None:
-        """Refuse impossible values (InputError naming the field); NaN never passes. τ and
-        the link penalties may be +inf (no decay; a link never taken)."""
-        for name in ("prior_offset_sd", "prior_slope_sd", "noise_sd", "evidence_weight"):
-            checks.positive(name, getattr(self, name))
-        for name in ("position_sd", "confidence_temperature"):
-            checks.positive(name, getattr(self, name))
-        checks.positive("memory_s", self.memory_s, finite=False, unit=" (s)")
-        for name in ("offset_walk", "second_device_penalty", "position_weight"):
-            checks.non_negative(name, getattr(self, name))
-        for name in ("switch_penalty", "rebirth_penalty"):
-            checks.non_negative(name, getattr(self, name), finite=False, unit=" (nats)")
-        checks.finite("prior_slope", self.prior_slope)
-        checks.finite("min_score", self.min_score, unit=" (nats)")
-        for name in ("outlier", "null_prior"):
-            value = getattr(self, name)
-            if not (checks.is_real(value) and 0 < value < 1):  # NaN fails
-                raise InputError(f"{name}: expected a value in (0, 1), got {value}")
-        for name in ("active_ms", "relink_ms", "position_ms", "forget_ms"):
-            checks.integer(name, getattr(self, name), minimum=0, unit=" (ms)")
-        if self.forget_ms < self.active_ms:
-            raise InputError(
-                f"forget_ms: expected ≥ active_ms ({self.active_ms}), got {self.forget_ms}"
-            )
 
 
 class TemporalIdentity:
@@ -416,17 +321,8 @@ class TemporalIdentity:
         """The filter step of every (observation, track) pair at once (n obs × J tracks at
         ``xy``, shape (J, 2))."""
         p = self.params
-        n, J, A = len(batch), len(tracks), len(self._ant)
-        y = np.zeros((n, A))
-        s2 = np.ones((n, A))
-        mask = np.zeros((n, A), dtype=bool)
-        for i, (_, rings) in enumerate(batch):
-            for ring in rings:
-                a = self._ant[ring.antenna]
-                mid = max(0.5 * (ring.lo + ring.hi), 0.1)
-                y[i, a] = np.log(mid)
-                s2[i, a] = p.noise_sd**2 + (0.5 * (ring.hi - ring.lo) / mid) ** 2
-                mask[i, a] = True
+        n, J = len(batch), len(tracks)
+        y, s2, mask = ring_readings([rings for _, rings in batch], self._ant, p.noise_sd)
         cols = np.array([self._tracklet_col(tr.tracklet) for tr in tracks], dtype=np.intp)
         R = np.array([row for row, _ in batch], dtype=np.intp)[:, None]  # (n, 1)
         C = cols[None, :]  # (1, J)
@@ -435,35 +331,10 @@ class TemporalIdentity:
             fr, fc = np.broadcast_to(R, new.shape)[new], np.broadcast_to(C, new.shape)[new]
             self._score[fr, fc], self._m[fr, fc], self._P[fr, fc] = 0.0, self._m0, self._P0
             self._t[fr, fc], self._has[fr, fc] = t, True
-        d = np.maximum(np.linalg.norm(xy[:, None, :] - self._axy[None, :, :], axis=2), 0.3)
-        h1 = np.broadcast_to(np.log(d) - self._L, (n, J, A))  # h = (1, log d − L)
-        m = self._m[R, C]  # (n, J, A, 2)
-        P = self._P[R, C]  # (n, J, A, 2, 2)
+        h1 = regressor(xy, self._axy, self._L, n)  # h = (1, log d − L), (n, J, A)
         dt = (np.maximum(t - self._t[R, C], 0) / 1000.0)[..., None]  # (n, J, 1)
-        p00 = P[..., 0, 0] + p.offset_walk * dt
-        p01, p11 = P[..., 0, 1], P[..., 1, 1]
-        mu = m[..., 0] + h1 * m[..., 1]  # hᵀm
-        Ph0, Ph1 = p00 + p01 * h1, p01 + p11 * h1  # P h
-        S = Ph0 + h1 * Ph1 + s2[:, None, :]  # hᵀPh + s²
-        r = y[:, None, :] - mu
-        # log N(y; hᵀm, hᵀPh + s²)
-        log_n = -0.5 * (r**2 / S + np.log(S) + _LOG2PI)
-        log_out = np.log(p.outlier / 4.0)  # uniform over a log-radius range of width 4
-        log_in = np.log1p(-p.outlier) + log_n
-        ll_a = np.logaddexp(log_in, log_out)  # (n, J, A)
-        # inlier posterior, 0 on the antennas without a ring (no update there)
-        w = np.where(mask[:, None, :], np.exp(log_in - ll_a), 0.0)
-        # Kalman update weighted by the inlier posterior: m += w K r, P −= w K (P h)ᵀ
-        K0, K1 = Ph0 / S, Ph1 / S
-        m = m + np.stack([w * r * K0, w * r * K1], axis=-1)
-        P = np.stack(
-            [
-                np.stack([p00 - w * K0 * Ph0, p01 - w * K0 * Ph1], axis=-1),
-                np.stack([p01 - w * K1 * Ph0, p11 - w * K1 * Ph1], axis=-1),
-            ],
-            axis=-2,
-        )
-        ll = np.where(mask[:, None, :], ll_a, 0.0).sum(axis=2)  # (n, J)
+        # the θ filter of every (observation, track, antenna) and log p(o | j), (n, J)
+        m, P, ll = filter_step(p, self._m[R, C], self._P[R, C], dt, h1, y, s2, mask)
         # ℓ = γ [log p(o | j) − log mean_j' p(o | j')]
         ell = p.evidence_weight * (ll - (logsumexp(ll, axis=1, keepdims=True) - np.log(J)))
         Rb, Cb = np.broadcast_to(R, (n, J)), np.broadcast_to(C, (n, J))
@@ -508,25 +379,8 @@ class TemporalIdentity:
     def _position_evidence(
         self, t: int, devices: Sequence[str], tracks: Sequence[TrackState]
     ) -> np.ndarray | float:
-        """β [log N(t_j; w_i, σ_w²) − log mean_j′ N(t_j′; w_i, σ_w²)], (D, J); 0 when β = 0."""
-        p = self.params
-        if p.position_weight <= 0 or not tracks:
-            return 0.0
-        txy = track_positions(tracks)  # (J, 2)
-        out = np.zeros((len(devices), len(tracks)))
-        rows, w = [], []
-        for i, dev in enumerate(devices):
-            tw = self._pos.get(dev)
-            if tw is not None and t - tw[0] <= p.position_ms:
-                rows.append(i)
-                w.append(tw[1])
-        if rows:
-            # log N(t_j; w_i, σ_w² I) up to a constant, (n, J)
-            d2 = np.sum((txy[None, :, :] - np.asarray(w)[:, None, :]) ** 2, axis=2)
-            ll = -0.5 * d2 / p.position_sd**2
-            norm = logsumexp(ll, axis=1, keepdims=True) - np.log(len(tracks))
-            out[rows] = p.position_weight * (ll - norm)
-        return out
+        """The β term of M (:func:`.position.position_evidence`), (D, J); 0 when β = 0."""
+        return position_evidence(self.params, self._pos, t, devices, tracks)
 
     def assign(self, t: int, tracks: Sequence[TrackState]) -> dict[str, DeviceAssignment]:
         """The joint assignment of the active devices (see *Assignment*)."""
