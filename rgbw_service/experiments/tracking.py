@@ -8,7 +8,7 @@ Printed: the correct-assignment rate (all anchors, and anchors ≥ 10 s after th
 first heard) beside the paper's numbers, the share of pairs whose carrier is tracked at all (the
 ceiling of every method: the others count as wrong), tracking MOTA / IDF1, how long a person
 keeps one track ("same track s": the mean run, and in brackets the duration-weighted mean; see
-``track.evaluate.same_track_runs``), and with ``--plot`` the accuracy against observation
+``track.summaries.same_track_runs``), and with ``--plot`` the accuracy against observation
 time. ``--param NAME=VALUE`` overrides a parameter of ``temporal``; ``--perfect-association``
 adds a diagnostic ceiling that reads the truth (``track.evaluate.perfect_association``).
 ``--crowd NAME=VALUE`` overrides a field of the preset's crowd model (``sim.config.CrowdParams``)

@@ -4,6 +4,8 @@ The tracker (:class:`Tracker`) is a loop over small roles (:mod:`.base`); it cut
 tracklets at sensitive moments (:mod:`.tracklets`). :mod:`.identity` assigns devices to
 tracks: the paper's per-anchor matching and our temporal model. :mod:`.pipeline` runs the
 whole identity pipeline online or on a recording; :mod:`.output` gives per-person records.
+Scoring on recordings: :mod:`.evaluate` (runs), :mod:`.detectors` (which detections, and the
+parameters for them), :mod:`.summaries` (the metrics of a run), :mod:`.metrics` (MOTA, IDF1).
 """
 
 from rgbw_service.track.output import PersonRecord
