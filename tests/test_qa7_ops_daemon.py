@@ -308,3 +308,18 @@ def test_an_ingest_error_is_counted_and_the_thread_goes_on(monkeypatch: Any) -> 
     snap = svc.snapshot()
     assert snap["counters"]["ingest_errors"] == 1 and snap["health"] == "degraded"
     assert snap["counters"]["fuser:frames"] == 2
+
+
+def test_a_phone_clock_minutes_slow_does_not_raise_the_adaptive_wait() -> None:
+    """Its samples look 5 minutes late: they are dropped as expired, and their 'delay' must not
+    push the wait estimate (99.9th percentile of delays) to the wait_ms cap for every frame."""
+    fu = Fuser(wait_ms=150, min_history=50)
+    for k in range(400):
+        t = T + 66 * k
+        fu.push(_f(t), t + 10)
+        fu.push(_s(t + 5, "good"), t + 5 + 30)  # 30 ms of network delay
+        if k % 20 == 0:  # 5 % of the samples: a phone whose clock is 5 minutes slow
+            fu.push(_s(t + 5 - 300_000, "slow"), t + 5 + 30)
+    assert fu.counters["expired_rss"] >= 19
+    est = fu.rss_delay_ms
+    assert est is not None and est <= 40, est  # was 300 030: every frame held 150 ms

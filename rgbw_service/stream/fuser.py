@@ -43,10 +43,11 @@ fast replay drops samples as future, a slow one as expired.)
 
 **Adaptive wait** (on by default). ``wait_ms`` is a bound, not a delay every frame pays: the
 fuser measures how late RSS samples arrive (arrival − capture time, over the last
-``delay_history`` samples) and holds a frame only until a sample captured at the frame's time
-would have arrived with that delay's ``delay_quantile`` (plus ``margin_ms``), never longer than
-``wait_ms``. The frame's own transport delay is subtracted (a frame that arrived late has
-already waited), so device and camera clock offsets cancel when phones and cameras are
+``delay_history`` samples whose clock is plausible: within ``skew_ms`` ahead and ``window_ms +
+skew_ms`` behind the camera's timeline) and holds a frame only until a sample captured at the
+frame's time would have arrived with that delay's ``delay_quantile`` (plus ``margin_ms``), never
+longer than ``wait_ms``. The frame's own transport delay is subtracted (a frame that arrived
+late has already waited), so device and camera clock offsets cancel when phones and cameras are
 synchronised, as the paper's were (§6.1). Until ``min_history`` samples were seen, frames wait
 the full ``wait_ms``. A sample later than the estimate is counted as ``late_rss`` and used for
 the next frames, exactly as with a fixed wait.
@@ -148,7 +149,8 @@ class Fuser:
         self._now = arrival_ms
         out: list[FrameBundle] = []
         if isinstance(msg, RssSample):
-            self._note_delay(arrival_ms - msg.t)
+            if self._plausible(msg.t, arrival_ms):  # a phone's wrong clock is not a delay
+                self._note_delay(arrival_ms - msg.t)
             self._push_rss(msg, arrival_ms)
         elif self.camera is None or msg.camera == self.camera:
             out = self._push_frame(msg, arrival_ms)
@@ -189,6 +191,17 @@ class Fuser:
             s = RssSample(t=s.t, device=s.device, rss=new)
         self._seq += 1
         bisect.insort(self._rss, (s.t, self._seq, s), key=lambda e: (e[0], e[1]))
+
+    def _plausible(self, t: int, arrival_ms: int) -> bool:
+        """Whether a sample at ``t`` is within the clock range the camera's timeline allows
+        (``skew_ms`` ahead, ``window_ms + skew_ms`` behind): only those delays feed the
+        adaptive wait, so one phone whose clock is minutes slow does not make every frame
+        wait the whole ``wait_ms`` (its samples are dropped and counted as expired)."""
+        timeline = self._timeline(arrival_ms)
+        if timeline is None:
+            return True
+        lo, hi = timeline
+        return lo - self.window_ms - self.skew_ms <= t <= hi + self.skew_ms
 
     def _held_sample(self, device: str, t: int) -> int | None:
         """The index in the buffer of the sample of ``device`` at ``t`` (None: none is held)."""
