@@ -21,7 +21,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 from pydantic.json_schema import models_json_schema
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -216,6 +216,11 @@ def create_app(
     )
     async def health() -> Health:
         return bridge.health()
+
+    @app.head("/v1/health", include_in_schema=False)  # load balancers' and uptime probes
+    async def health_head() -> Response:
+        bridge.health()
+        return Response(status_code=200, media_type="application/json")
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:

@@ -71,3 +71,17 @@ def test_zenoh_linked_follows_the_session_peers() -> None:
             time.sleep(0.01)
     with zenoh.open(build_config(loopback_settings())) as alone:
         assert not zenoh_linked(alone)()
+
+
+def test_health_answers_head_for_load_balancers() -> None:
+    """``HEAD /v1/health`` (load balancers' and uptime checkers' probe) is 200, not 405."""
+    from phone_bridge import TokenStore, create_app
+    from phone_bridge.testing import AppClient
+    from rgbw_service.site.default import default_site
+    from rgbw_service.transport import MemoryPublisher
+
+    app = create_app(site=default_site(), tokens=TokenStore(()), publisher=MemoryPublisher())
+    with AppClient(app) as client:
+        r = client.request("HEAD", "/v1/health")
+        assert r.status_code == 200 and r.content == b""
+        assert client.get("/v1/health").json()["status"] == "ok"
