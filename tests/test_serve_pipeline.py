@@ -222,6 +222,9 @@ def test_serve_cli_passes_the_identity_ttl(tmp_path: Path) -> None:
     assert build_service(args, MemoryPublisher()).identity_ttl_ms == 90_000
     default = build_service(build_parser().parse_args(base), MemoryPublisher())
     assert default.identity_ttl_ms == 3_600_000
+    assert default.fuser.skew_ms == 10_000  # and --skew-ms reaches the fuser
+    args = build_parser().parse_args([*base, "--skew-ms", "60000"])
+    assert build_service(args, MemoryPublisher()).fuser.skew_ms == 60_000
     with pytest.raises(InputError, match="--identity-ttl-s: expected a positive time, got -1 s"):
         bad = build_parser().parse_args([*base, "--identity-ttl-s", "-1"])
         build_service(bad, MemoryPublisher())

@@ -138,6 +138,7 @@ def test_recorder_and_fuser_raise_input_errors() -> None:
     [
         (["--window-ms", "0"], "--window-ms: expected a positive number of ms, got 0"),
         (["--wait-ms", "-1"], "--wait-ms: expected 0 or more ms, got -1"),
+        (["--skew-ms", "0"], "--skew-ms: expected a positive number of ms, got 0"),
         (["--identity-ttl-s", "nan"], "--identity-ttl-s: expected a positive time, got nan s"),
         (["--camera", "nope"], "--camera: site 'lab' has no camera 'nope'"),
         (["--state-dir", "st"], "--state-dir: only with self-calibration, which needs --model"),

@@ -24,7 +24,7 @@ from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.serve.service import DEFAULT_IDENTITY_TTL_MS, Service
 from rgbw_service.site.model import Site, load_site
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
-from rgbw_service.stream.fuser import DEFAULT_WAIT_MS
+from rgbw_service.stream.fuser import DEFAULT_SKEW_MS, DEFAULT_WAIT_MS
 from rgbw_service.transport.publisher import ZenohPublisher
 from rgbw_service.transport.zenoh_config import (
     add_zenoh_arguments,
@@ -75,6 +75,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "at most --wait-ms)",
     )
     p.add_argument(
+        "--skew-ms",
+        type=int,
+        default=DEFAULT_SKEW_MS,
+        help="clocks (phones vs camera, or a camera's own steps) further apart than this are "
+        f"clock faults: samples dropped and counted, time restarted (default {DEFAULT_SKEW_MS})",
+    )
+    p.add_argument(
         "--identity-ttl-s",
         type=float,
         default=DEFAULT_IDENTITY_TTL_MS / 1000,
@@ -107,6 +114,8 @@ def check_arguments(args: argparse.Namespace) -> Site:
         raise InputError(f"--window-ms: expected a positive number of ms, got {args.window_ms}")
     if args.wait_ms < 0:
         raise InputError(f"--wait-ms: expected 0 or more ms, got {args.wait_ms}")
+    if args.skew_ms <= 0:
+        raise InputError(f"--skew-ms: expected a positive number of ms, got {args.skew_ms}")
     ttl = args.identity_ttl_s
     if not (math.isfinite(ttl) and round(1000 * ttl) > 0):
         raise InputError(
@@ -159,6 +168,7 @@ def build_service(args: argparse.Namespace, publisher: Any) -> Service:
         window_ms=args.window_ms,
         wait_ms=args.wait_ms,
         adaptive_wait=args.adaptive_wait,
+        skew_ms=args.skew_ms,
         selfcal=selfcal,
         identity_ttl_ms=round(1000 * args.identity_ttl_s),
     )

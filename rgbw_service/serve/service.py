@@ -31,7 +31,7 @@ from rgbw_service.serve.latest import LatestSlot
 from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
-from rgbw_service.stream.fuser import DEFAULT_WAIT_MS, Fuser
+from rgbw_service.stream.fuser import DEFAULT_SKEW_MS, DEFAULT_WAIT_MS, Fuser
 from rgbw_service.transport.publisher import Publisher
 from rgbw_service.wire import codec, keys
 from rgbw_service.wire.codec import FgFrame, PersonOut, RssSample
@@ -81,6 +81,7 @@ class Service:
     camera : the camera localized (default: the site's first); frames of others are counted
     window_ms, wait_ms : the fuser's RSS window and bounded wait
     adaptive_wait : hold frames only as long as measured RSS delays need, within ``wait_ms``
+    skew_ms : the largest clock difference the fuser takes as normal (see ``stream.fuser``)
     clock_ms : wall clock in UNIX ms (injectable for tests)
     on_output : called by the compute thread after each published frame (tests, demo view)
     selfcal : live self-calibration fed with every processed frame (None: off)
@@ -100,6 +101,7 @@ class Service:
         window_ms: int = DEFAULT_WINDOW_MS,
         wait_ms: int = DEFAULT_WAIT_MS,
         adaptive_wait: bool = True,
+        skew_ms: int = DEFAULT_SKEW_MS,
         clock_ms: Callable[[], int] = wall_ms,
         on_output: Callable[[FrameBundle, list[PersonOut], int], None] | None = None,
         selfcal: SelfCalibration | None = None,
@@ -117,7 +119,11 @@ class Service:
         self.on_output = on_output
         self.selfcal = selfcal
         self.fuser = Fuser(
-            window_ms=window_ms, wait_ms=wait_ms, camera=self.camera.id, adaptive=adaptive_wait
+            window_ms=window_ms,
+            wait_ms=wait_ms,
+            camera=self.camera.id,
+            adaptive=adaptive_wait,
+            skew_ms=skew_ms,
         )
         self.slot: LatestSlot[FrameBundle] = LatestSlot()
         self.inbox: queue.SimpleQueue[tuple[str, bytes, int]] = queue.SimpleQueue()
