@@ -3,8 +3,13 @@
 Runs the real stack: uvicorn serving the bridge app on 127.0.0.1, a Zenoh publisher session
 listening on tcp/127.0.0.1, and a subscriber in a second session counting what arrives. Many
 simulated phones post batches concurrently over HTTP/1.1 keep-alive connections. Prints the
-accepted samples per second, request latency percentiles, the count of samples accepted over
-HTTP against the count received over Zenoh, and the machine.
+accepted samples per second, request latency percentiles (wall time), the count of samples
+accepted over HTTP against the count received over Zenoh, the machine and its load average.
+
+The baseline, run in the same process just before with the same load, is the bare HTTP stack:
+the same uvicorn serving an ASGI app that only parses each JSON batch and answers 202 with its
+count. The bridge's throughput and latency are also given as ratios to the baseline's. There
+is no warm-up: the figures include opening the connections, for both.
 
     .venv/bin/python bench/bridge_load.py --devices 50 --requests 40 --samples 10
 
@@ -16,11 +21,16 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import os
 import platform
+import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import httpx
 import uvicorn
@@ -41,14 +51,10 @@ from rgbw_service.wire.codec import decode_rss
 
 
 @dataclass(frozen=True)
-class Result:
-    """What one run measured."""
+class Baseline:
+    """What a load measured over HTTP (the baseline's run: the bare HTTP stack)."""
 
-    requests: int
     http_accepted: int
-    zenoh_received: int
-    lost: int
-    duplicated: int
     seconds: float
     p50_ms: float
     p99_ms: float
@@ -56,6 +62,16 @@ class Result:
     @property
     def samples_per_s(self) -> float:
         return self.http_accepted / self.seconds if self.seconds > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class Result(Baseline):
+    """What one run of the bridge measured: over HTTP, and what arrived on Zenoh."""
+
+    requests: int
+    zenoh_received: int
+    lost: int
+    duplicated: int
 
 
 def machine() -> str:
@@ -71,6 +87,15 @@ def machine() -> str:
         pass
     system = f"{platform.system()} {platform.release()}"
     return f"{cpu}, {os.cpu_count()} CPUs, {system}, Python {platform.python_version()}"
+
+
+def load_average() -> float:
+    """The 1 min load average (other jobs included: the machines are shared)."""
+    return os.getloadavg()[0]
+
+
+def _ratio(num: float, den: float) -> str:
+    return f"{num / den:.2f}×" if den > 0 else "n/a"
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -112,6 +137,65 @@ async def _load(
     return latencies, accepted, sent
 
 
+@contextmanager
+def _serving(app: Any, port: int) -> Iterator[None]:
+    """``app`` served by uvicorn on 127.0.0.1:``port`` in a thread, for the ``with`` block."""
+    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="off")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, name="bridge-http", daemon=True)
+    thread.start()
+    while not server.started:
+        if not thread.is_alive():
+            raise RuntimeError("uvicorn did not start")
+        time.sleep(0.01)
+    try:
+        yield
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10.0)
+
+
+async def bare_app(scope: dict[str, Any], receive: Any, send: Any) -> None:
+    """The baseline's ASGI app: parses the JSON batch and answers 202 with its count."""
+    if scope["type"] != "http":
+        return
+    body, more = b"", True
+    while more:
+        message = await receive()
+        body += message.get("body", b"")
+        more = message.get("more_body", False)
+    out = json.dumps({"accepted": len(json.loads(body)["samples"])}).encode()
+    headers = [(b"content-type", b"application/json")]
+    await send({"type": "http.response.start", "status": 202, "headers": headers})
+    await send({"type": "http.response.body", "body": out})
+
+
+def run_baseline(
+    *, devices: int = 20, requests: int = 20, samples: int = 10, connections: int = 20
+) -> Baseline:
+    """The same load on the bare HTTP stack (:func:`bare_app`): what the bridge adds to it."""
+    port = free_port()
+    with _serving(bare_app, port):
+        start = time.perf_counter()
+        latencies, accepted, _ = asyncio.run(
+            _load(
+                f"http://127.0.0.1:{port}",
+                "baseline",
+                devices=devices,
+                requests=requests,
+                samples=samples,
+                connections=connections,
+            )
+        )
+        seconds = time.perf_counter() - start
+    return Baseline(
+        http_accepted=accepted,
+        seconds=seconds,
+        p50_ms=_percentile(latencies, 0.50) * 1000.0,
+        p99_ms=_percentile(latencies, 0.99) * 1000.0,
+    )
+
+
 def run(
     *, devices: int = 20, requests: int = 20, samples: int = 10, connections: int = 20
 ) -> Result:
@@ -144,17 +228,7 @@ def run(
             app = create_app(
                 site=site, tokens=TokenStore((entry,)), publisher=publisher, settings=settings
             )
-            config = uvicorn.Config(
-                app, host="127.0.0.1", port=hport, log_level="warning", lifespan="off"
-            )
-            server = uvicorn.Server(config)
-            thread = threading.Thread(target=server.run, name="bridge-http", daemon=True)
-            thread.start()
-            while not server.started:
-                if not thread.is_alive():
-                    raise RuntimeError("uvicorn did not start")
-                time.sleep(0.01)
-            try:
+            with _serving(app, hport):
                 start = time.perf_counter()
                 latencies, accepted, _ = asyncio.run(
                     _load(
@@ -167,9 +241,6 @@ def run(
                     )
                 )
                 seconds = time.perf_counter() - start
-            finally:
-                server.should_exit = True
-                thread.join(timeout=10.0)
             deadline = time.monotonic() + 10.0
             while len(received) < accepted and time.monotonic() < deadline:
                 time.sleep(0.01)
@@ -193,17 +264,51 @@ def run(
     )
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
+def check_args(ns: argparse.Namespace) -> list[str]:
+    """One line per bad flag (empty if all are good), checked before anything starts."""
+    problems = [
+        f"{flag}: expected {what} ≥ 1, got {value}"
+        for flag, what, value in (
+            ("--devices", "a number of phones", ns.devices),
+            ("--requests", "a number of requests per phone", ns.requests),
+            ("--samples", "a number of samples per request", ns.samples),
+            ("--connections", "a number of HTTP connections", ns.connections),
+        )
+        if value < 1
+    ]
+    most = BridgeSettings().max_samples
+    if ns.samples > most:
+        problems.append(
+            f"--samples: expected at most the bridge's max_samples ({most}), got {ns.samples}"
+        )
+    return problems
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="bridge_load.py", description=__doc__.split("\n\n")[0] if __doc__ else None
+    )
     parser.add_argument("--devices", type=int, default=50, help="concurrent phones")
     parser.add_argument("--requests", type=int, default=40, help="requests per phone")
     parser.add_argument("--samples", type=int, default=10, help="samples per request")
     parser.add_argument("--connections", type=int, default=50, help="HTTP connections")
-    ns = parser.parse_args()
-    r = run(
+    ns = parser.parse_args(argv)
+    problems = check_args(ns)
+    if problems:
+        for problem in problems:
+            print(f"{parser.prog}: error: {problem}", file=sys.stderr)
+        parser.exit(2)
+    load = dict(
         devices=ns.devices, requests=ns.requests, samples=ns.samples, connections=ns.connections
     )
+    load0 = load_average()
+    b = run_baseline(**load)
+    r = run(**load)
     print(f"machine          : {machine()}")
+    print(
+        f"load average     : {load0:.1f} → {load_average():.1f} on {os.cpu_count()} CPUs "
+        "(other jobs included)"
+    )
     print(
         f"load             : {ns.devices} phones × {ns.requests} requests × {ns.samples} "
         f"samples, {ns.connections} connections"
@@ -212,7 +317,15 @@ def main() -> None:
         f"accepted samples : {r.samples_per_s:,.0f} /s over {r.seconds:.2f} s "
         f"({r.requests / r.seconds:,.0f} requests/s)"
     )
-    print(f"latency          : p50 {r.p50_ms:.1f} ms, p99 {r.p99_ms:.1f} ms")
+    print(f"latency          : p50 {r.p50_ms:.1f} ms, p99 {r.p99_ms:.1f} ms (wall time)")
+    print(
+        f"baseline         : bare uvicorn app, same load, same run: {b.samples_per_s:,.0f} "
+        f"samples/s, p50 {b.p50_ms:.1f} ms, p99 {b.p99_ms:.1f} ms"
+    )
+    print(
+        f"bridge / baseline: throughput {_ratio(r.samples_per_s, b.samples_per_s)}, "
+        f"p50 {_ratio(r.p50_ms, b.p50_ms)}, p99 {_ratio(r.p99_ms, b.p99_ms)}"
+    )
     print(f"HTTP accepted    : {r.http_accepted}")
     print(f"Zenoh received   : {r.zenoh_received} (lost {r.lost}, duplicated {r.duplicated})")
 

@@ -4,13 +4,16 @@ Zenoh runs subscriber callbacks on its own threads, which must take the GIL to r
 The bench measures the bare hop of small messages (publisher session → subscriber session, both
 in this process, on loopback) while the process is (a) idle, (b) running the real engine in a
 thread on a stream of frames, as ``rgbw-serve`` does, and (c) with the same engine in another
-process. If (b) is much worse than (a) and (c), the engine belongs in its own process.
+process. If (b) is much worse than (a) and (c), the engine belongs in its own process. The
+baseline is (a), measured in the same run: (b) and (c) are also given as ratios of their p99 to
+the idle one. Latencies are wall time; the engine runs 3 s before each of its conditions is
+measured (warm-up, not measured), and the load average is printed (the machines are shared).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import multiprocessing as mp
 import tempfile
 import threading
@@ -21,8 +24,17 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from rgbw_service.bench.machine import machine_info, machine_line
+from rgbw_service.bench.machine import (
+    dumps,
+    load_average,
+    load_line,
+    machine_info,
+    machine_line,
+    ratio,
+)
 from rgbw_service.cli import plugins
+from rgbw_service.errors import InputError
+from rgbw_service.methods import registry
 from rgbw_service.transport import build_config, free_port, loopback_settings, open_session
 from rgbw_service.transport._compat import is_matching, undeclare
 
@@ -99,12 +111,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true")
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad flags before the scene is simulated (InputError naming the flag)."""
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise InputError(f"--seconds: expected a positive duration, got {args.seconds:g}")
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise InputError(f"--rate: expected a positive number of messages/s, got {args.rate:g}")
+    registry.get(args.method)
+    if args.workdir is not None and args.workdir.exists() and not args.workdir.is_dir():
+        raise InputError(f"--workdir: expected a directory, got the file {args.workdir}")
+
+
 def run(args: argparse.Namespace) -> int:
+    check_args(args)
     workdir = str(args.workdir or Path(tempfile.mkdtemp(prefix="rgbw-bench-gil-")))
     from rgbw_service.bench.serve import prepare
 
     prepare(Path(workdir), people=12, seconds=20.0, seed=7)  # build the scene once
     out: dict[str, Any] = {"machine": machine_info(), "method": args.method}
+    out["load_average"] = {"start": load_average()}
     out["idle"] = _stats(_hops(args.seconds, args.rate))
     for name, ctx in (("engine_thread", "thread"), ("engine_process", "process")):
         stop: Any
@@ -125,17 +150,27 @@ def run(args: argparse.Namespace) -> int:
         fps = (done.value - before) / (time.monotonic() - t0)
         stop.set()
         worker.join(30)
-        out[name] = {**_stats(lat), "engine_fps": fps}
+        p99_ratio = ratio(_stats(lat)["p99"], out["idle"]["p99"])
+        out[name] = {**_stats(lat), "engine_fps": fps, "p99_over_idle": p99_ratio}
+    out["load_average"]["end"] = load_average()
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
         return 0
     print(machine_line())
-    print(f"bare Zenoh hop in this process, {args.rate:g} msg/s, engine = {args.method}")
-    print(f"{'condition':<28}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'engine fps':>12}")
+    print(load_line(out["load_average"]["start"], out["load_average"]["end"]))
+    print(
+        f"bare Zenoh hop in this process, {args.rate:g} msg/s, engine = {args.method} (wall time)"
+    )
+    print(
+        f"{'condition':<28}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'engine fps':>12}"
+        f"{'p99 / idle':>12}"
+    )
     for name in ("idle", "engine_thread", "engine_process"):
         d = out[name]
         fps = f"{d['engine_fps']:.0f}" if "engine_fps" in d else "-"
-        print(f"{name:<28}{d['p50']:>9.2f}{d['p99']:>9.2f}{d['max']:>9.2f}{fps:>12}")
+        r = d.get("p99_over_idle")
+        times = "-" if name == "idle" else "n/a" if r is None else f"{r:.2f}×"
+        print(f"{name:<28}{d['p50']:>9.2f}{d['p99']:>9.2f}{d['max']:>9.2f}{fps:>12}{times:>12}")
     return 0
 
 

@@ -7,7 +7,8 @@ time and memory, and the ratio to the OSQP reference path on the same frames.
 
 Times are the median over frames of both the wall clock and the process CPU time: on a shared
 machine the wall clock also counts the time other jobs hold the core, the CPU time is what
-one core spends on a frame (the load average is printed with the figures). The reference runs
+one core spends on a frame (the load average at the start and end is printed with the
+figures; the 12-person row also gives the p95 of both). The reference runs
 at the full size by default (``--ref-step`` 0.1 m, the main grid): both paths solve the same
 candidate-restricted problems (``min_support``, part of the method), the reference with OSQP on
 the dense Gram matrix of the restricted atoms (step 1 is dense: rings overlap everywhere) and a
@@ -18,9 +19,7 @@ the localizer's memory).
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import resource
 import tempfile
 import time
@@ -30,7 +29,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from rgbw_service.bench.machine import machine_info
+from rgbw_service.bench.machine import dumps, load_average, load_line, machine_info, machine_line
 from rgbw_service.cli import plugins
 from rgbw_service.errors import InputError
 from rgbw_service.evaluation import iter_frames
@@ -60,8 +59,11 @@ def _frames(workdir: Path, people: int, step: float, n: int) -> list[FrameBundle
     return list(iter_frames(rec))[-n:]
 
 
-def _time_frames(loc: SparseLocalizer, frames: list[FrameBundle]) -> tuple[float, float]:
-    """Median (wall, CPU) seconds per frame of ``loc.localize`` (pipeline included)."""
+def _time_frames(
+    loc: SparseLocalizer, frames: list[FrameBundle]
+) -> tuple[float, float, float, float]:
+    """Median (wall, CPU) and p95 (wall, CPU) seconds per frame of ``loc.localize`` (pipeline
+    included)."""
     wall, cpu = [], []
     loc.localize(frames[0])  # warm-up: compiled kernels loaded, caches filled
     for fb in frames:
@@ -69,7 +71,12 @@ def _time_frames(loc: SparseLocalizer, frames: list[FrameBundle]) -> tuple[float
         loc.localize(fb)
         wall.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
-    return float(np.median(wall)), float(np.median(cpu))
+    return (
+        float(np.median(wall)),
+        float(np.median(cpu)),
+        float(np.percentile(wall, 95)),
+        float(np.percentile(cpu, 95)),
+    )
 
 
 def _build(step: float, model: RadioModel, method: str) -> tuple[float, float, SparseLocalizer]:
@@ -96,15 +103,16 @@ def check_args(args: argparse.Namespace) -> None:
     for flag, st in steps:
         if not (math.isfinite(st) and st > 0):
             raise InputError(f"{flag}: expected a positive grid step in metres, got {st}")
-    if not (math.isfinite(args.calibration_seconds) and args.calibration_seconds > 0):
+    if not (math.isfinite(args.calibration_seconds) and 0 < args.calibration_seconds <= 86400):
         raise InputError(
-            f"--calibration-seconds: expected a positive duration, got {args.calibration_seconds}"
+            "--calibration-seconds: expected a duration in (0, 86400] s, "
+            f"got {args.calibration_seconds}"
         )
 
 
 def run(args: argparse.Namespace) -> int:
     check_args(args)
-    out: dict[str, Any] = {"machine": machine_info()}
+    out: dict[str, Any] = {"machine": machine_info(), "load_average": {"start": load_average()}}
     with tempfile.TemporaryDirectory(prefix="rgbw-bench-") as tmp:
         wd = Path(tmp)
         model = _setup(wd, args.calibration_seconds)
@@ -119,12 +127,14 @@ def run(args: argparse.Namespace) -> int:
             "peak_mib": build_mb,
         }
         frames = _frames(wd, 12, 0.1, args.frames)
-        per, per_cpu = _time_frames(loc, frames)
+        per, per_cpu, p95, p95_cpu = _time_frames(loc, frames)
         out["main"] = {
             "people": 12,
             "step_m": 0.1,
             "ms_per_frame": 1e3 * per,
             "cpu_ms_per_frame": 1e3 * per_cpu,
+            "ms_per_frame_p95": 1e3 * p95,
+            "cpu_ms_per_frame_p95": 1e3 * p95_cpu,
             "frames_per_s": 1.0 / per,
             "cpu_frames_per_s": 1.0 / per_cpu,
         }
@@ -132,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         for n in args.people:
             fl = _frames(wd, n, 0.1, args.frames)
             lp = SparseLocalizer(default_site(step=0.1), method, model)
-            w, c = _time_frames(lp, fl)
+            w, c, *_ = _time_frames(lp, fl)
             out["people"].append(
                 {"people": n, "ms_per_frame": 1e3 * w, "cpu_ms_per_frame": 1e3 * c}
             )
@@ -140,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         for st in args.steps:
             fl = _frames(wd, 12, st, args.frames)
             bs, bm, ls = _build(st, model, method)
-            w, c = _time_frames(ls, fl)
+            w, c, *_ = _time_frames(ls, fl)
             out["step"].append(
                 {
                     "step_m": st,
@@ -182,14 +192,12 @@ def run(args: argparse.Namespace) -> int:
             "max_abs_x_diff": gap,
             "frames": len(fl),
         }
-    out["load_average"] = list(os.getloadavg())
+    out["load_average"]["end"] = load_average()
     if args.json:
-        print(json.dumps(out, indent=2))
+        print(dumps(out, indent=2))
         return 0
-    m = out["machine"]
-    print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}; method {out['method']}")
-    la = out["load_average"]
-    print(f"load average {la[0]:.1f} {la[1]:.1f} {la[2]:.1f} (wall clock counts other jobs' time)")
+    print(f"{machine_line()}; method {out['method']}")
+    print(load_line(out["load_average"]["start"], out["load_average"]["end"]))
     d = out["dictionary"]
     print(
         f"dictionary: {d['points']} points, build {d['build_s']:.2f} s, "
@@ -198,7 +206,9 @@ def run(args: argparse.Namespace) -> int:
     mm = out["main"]
     print(
         f"12 people, 0.1 m: CPU {mm['cpu_ms_per_frame']:.1f} ms/frame = "
-        f"{mm['cpu_frames_per_s']:.0f} frames/s on one core; wall {mm['ms_per_frame']:.1f} ms"
+        f"{mm['cpu_frames_per_s']:.0f} frames/s on one core; wall {mm['ms_per_frame']:.1f} ms "
+        f"(median of {args.frames}; p95 CPU {mm['cpu_ms_per_frame_p95']:.1f}, "
+        f"wall {mm['ms_per_frame_p95']:.1f} ms)"
     )
     for r in out["people"]:
         print(
@@ -248,5 +258,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 plugins.bench(
-    plugins.Entry("localize", "per-frame time of the cascade localizer", add_arguments, run)
+    plugins.Entry(
+        "localize",
+        "per-frame time of the cascade localizer vs the OSQP reference",
+        add_arguments,
+        run,
+    )
 )

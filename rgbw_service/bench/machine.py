@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import platform
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 
 def cpu_model() -> str:
@@ -34,6 +39,45 @@ def machine_info() -> dict[str, str | int]:
 def machine_line() -> str:
     m = machine_info()
     return f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}, Python {m['python']}"
+
+
+def load_average() -> list[float]:
+    """The machine's 1, 5 and 15 min load averages (other jobs included: the machines are
+    shared)."""
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def load_line(start: list[float], end: list[float]) -> str:
+    """The 1 min load average at the start and end of a run, against the core count."""
+    return (
+        f"load average {start[0]:.1f} → {end[0]:.1f} on {os.cpu_count() or 0} cores "
+        "(other jobs included: the wall clock counts their time)"
+    )
+
+
+def ratio(num: float, den: float) -> float | None:
+    """``num / den`` (e.g. a baseline's time over the measured one: how many times faster),
+    None when undefined (no data, or a zero time)."""
+    if not (math.isfinite(num) and math.isfinite(den)) or den <= 0:
+        return None
+    return num / den
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def dumps(obj: Any, *, indent: int | None = None) -> str:
+    """Strict JSON of a benchmark's result: NaN and ±∞ (a figure with no data) become null."""
+    return json.dumps(_finite(obj), indent=indent, allow_nan=False)
 
 
 def rss_mb(pid: int | None = None) -> float:

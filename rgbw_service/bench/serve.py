@@ -8,13 +8,16 @@ payload and for the occupancy of the same frame, measured in the same run at the
 
 The scene: a simulated crowd (12 people by default) with phones, plus extra devices heard at
 5 Hz (100 devices in all by default) with plausible random RSS — venues hear more phones than
-the camera sees.
+the camera sees. The baseline is the bare hop: each latency percentile of the occupancy is also
+given as a ratio to the bare hop's. Latencies are wall time (on a shared machine they count
+other jobs' time: the load average is printed); the daemon's own warm-up runs before it
+announces itself, so none of its frames is excluded.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import os
 import subprocess
 import sys
@@ -29,8 +32,10 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from rgbw_service.bench.machine import machine_info, machine_line, rss_mb
+from rgbw_service.bench.machine import dumps, load_line, machine_info, machine_line, ratio, rss_mb
 from rgbw_service.cli import plugins
+from rgbw_service.errors import InputError, RgbwError
+from rgbw_service.methods import registry
 from rgbw_service.recording.reader import Recording
 from rgbw_service.transport import ZenohSettings, build_config, free_port, open_session
 from rgbw_service.transport._compat import is_matching, undeclare
@@ -42,6 +47,7 @@ class Prepared:
     site: Path
     model: Path
     recording: Path
+    calibration: Path
 
 
 def cpu_seconds(pid: int) -> float:
@@ -81,8 +87,11 @@ def _rgbw(*args: str) -> None:
 
 
 def prepare(workdir: Path, *, people: int, seconds: float, seed: int) -> Prepared:
-    """Simulate a calibration walk and a crowd, fit the radio model (cached in ``workdir``)."""
-    calib, crowd, model = workdir / "calib", workdir / f"crowd-{people}", workdir / "model.rgbw"
+    """Simulate a calibration walk and a crowd, fit the radio model (cached in ``workdir``,
+    under names that hold every setting they were made with, so a rerun with other settings
+    does not reuse them)."""
+    calib, model = workdir / f"calib-{seed + 1000}", workdir / f"model-{seed + 1000}.rgbw"
+    crowd = workdir / f"crowd-{people}-{seconds:g}s-seed{seed}"
     if not (calib / "stream.msgpack").exists():
         _rgbw(
             "simulate",
@@ -108,7 +117,7 @@ def prepare(workdir: Path, *, people: int, seconds: float, seed: int) -> Prepare
             "-o",
             str(crowd),
         )
-    return Prepared(site=crowd / "site.json", model=model, recording=crowd)
+    return Prepared(site=crowd / "site.json", model=model, recording=crowd, calibration=calib)
 
 
 def schedule(
@@ -201,9 +210,9 @@ def _site_copy(prep: Prepared, k: int, workdir: Path) -> tuple[Path, str, Path]:
     copy = site.model_copy(update={"site": name})
     path = workdir / f"site-{name}.json"
     path.write_text(copy.to_json())
-    model = workdir / f"model-{name}.rgbw"
+    model = workdir / f"{prep.model.stem}-{name}.rgbw"
     if not model.exists():
-        fit_model(copy, labelled_samples(Recording(workdir / "calib"))).save(model)
+        fit_model(copy, labelled_samples(Recording(prep.calibration))).save(model)
     return path, name, model
 
 
@@ -241,6 +250,27 @@ def _daemon(
     for p in ports:
         cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
     return subprocess.Popen(cmd, env=dict(os.environ))
+
+
+ALIVE_TIMEOUT_S = 300.0
+"""How long a daemon may take to announce itself (building and warming up its engine)."""
+
+
+def _wait_alive(alive: Any, daemon: subprocess.Popen[bytes], k: int) -> None:
+    """Wait for camera ``k``'s daemon's liveliness token; refuse one that exited or hangs."""
+    deadline = time.monotonic() + ALIVE_TIMEOUT_S
+    while alive.try_recv() is None:
+        code = daemon.poll()
+        if code is not None:
+            raise RgbwError(
+                f"rgbw-serve of camera {k} exited with code {code} before it announced "
+                "itself (its error is above)"
+            )
+        if time.monotonic() > deadline:
+            raise RgbwError(
+                f"rgbw-serve of camera {k} did not announce itself within {ALIVE_TIMEOUT_S:g} s"
+            )
+        time.sleep(0.05)
 
 
 def run_latency(
@@ -318,7 +348,7 @@ def run_latency(
                 alive = con.liveliness().declare_subscriber(
                     f"rgbw/{name}/alive/serve/bench{k}", history=True
                 )
-                alive.recv()  # that daemon is up
+                _wait_alive(alive, daemons[k], k)
                 undeclare(alive)
             pubs: dict[str, zenoh.Publisher] = {}
             for _, name, _m in sites:
@@ -461,7 +491,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true")
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad flags before the scenes are simulated (InputError naming the flag)."""
+    if not 1 <= args.people <= 60:
+        raise InputError(f"--people: expected a number of people in [1, 60], got {args.people}")
+    if args.devices < args.people:
+        raise InputError(
+            f"--devices: expected at least --people ({args.people}) devices heard in all, "
+            f"got {args.devices}"
+        )
+    if not (math.isfinite(args.seconds) and 0 < args.seconds <= 24 * 3600):
+        raise InputError(f"--seconds: expected a duration in (0, 86400] s, got {args.seconds:g}")
+    registry.get(args.method)
+    if args.wait_ms < 0:
+        raise InputError(f"--wait-ms: expected 0 or more ms, got {args.wait_ms}")
+    if args.cameras < 1:
+        raise InputError(f"--cameras: expected a number of cameras ≥ 1, got {args.cameras}")
+    if args.minutes is not None and not (math.isfinite(args.minutes) and args.minutes > 0):
+        raise InputError(f"--minutes: expected a positive duration, got {args.minutes:g}")
+    if args.seed < 0:
+        raise InputError(f"--seed: expected an integer ≥ 0, got {args.seed}")
+    if args.workdir is not None and args.workdir.exists() and not args.workdir.is_dir():
+        raise InputError(f"--workdir: expected a directory, got the file {args.workdir}")
+
+
 def run(args: argparse.Namespace) -> int:
+    check_args(args)
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="rgbw-bench-serve-"))
     workdir.mkdir(parents=True, exist_ok=True)
     prep = prepare(workdir, people=args.people, seconds=args.seconds, seed=args.seed)
@@ -491,8 +546,10 @@ def run(args: argparse.Namespace) -> int:
     }
     bare, served = res["bare_ms"], res["served_ms"]
     res["target_p99_ms"] = 1.5 * bare["p99"] + args.wait_ms
+    # the baseline: how many times the bare hop's latency the occupancy takes
+    res["served_over_bare"] = {q: ratio(served[q], bare[q]) for q in ("p50", "p99")}
     if args.json:
-        print(json.dumps(res, default=float))
+        print(dumps(res))
         return 0
     print(machine_line())
     print(
@@ -504,6 +561,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'path':<22}{'n':>6}{'p50 ms':>10}{'p99 ms':>10}{'max ms':>10}")
     for name, d in (("bare Zenoh hop", bare), ("frame → occupancy", served)):
         print(f"{name:<22}{d['n']:>6}{d['p50']:>10.2f}{d['p99']:>10.2f}{d['max']:>10.2f}")
+    times = {q: "n/a" if r is None else f"{r:.0f}×" for q, r in res["served_over_bare"].items()}
+    print(
+        f"frame → occupancy against the bare hop (same run, wall time): "
+        f"p50 {times['p50']}, p99 {times['p99']}"
+    )
     ok = served["p99"] <= res["target_p99_ms"]
     print(
         f"target p99 ≤ 1.5 × bare p99 + wait = {res['target_p99_ms']:.1f} ms: "
@@ -524,8 +586,8 @@ def run(args: argparse.Namespace) -> int:
     load = res["load_average"]
     print(
         f"CPU over {res['seconds']:.0f} s: daemons {cpu['daemons_total']:.2f} cores, this bench "
-        f"(source + consumer) {cpu['bench']:.2f} cores; load average {load['start']:.1f} → "
-        f"{load['end']:.1f} on {res['machine']['cores']} cores (other jobs included)"
+        f"(source + consumer) {cpu['bench']:.2f} cores; "
+        + load_line([load["start"]], [load["end"]])
     )
     threads = ", ".join(f"{name} {c:.2f}" for name, c in cpu["daemon0_threads"].items())
     print(f"camera 0's daemon by thread, cores: {threads} (Python's threads are all 'python*')")

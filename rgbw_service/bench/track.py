@@ -8,21 +8,35 @@ site at 15 fps; the rings are drawn around the true distances with log-normal no
 ``--params localizer`` runs the tracker and ``temporal`` parameters used with a real
 localizer's detections (``LOCALIZER_TRACKING``, ``LOCALIZER_IDENTITY``: the W-position term
 on), ``clean`` (default) those used with noisy truth.
+
+The baseline, timed on the same frames in the same run, is the same tracker with the paper's
+per-frame device assignment (``AnchorAssigner("hungarian")`` on the W-only positions) in place
+of the temporal model. Reported: the median and p95 wall time per frame, the median CPU time,
+the tracker's share, the ratio of the measured median to the baseline's, the machine and its
+load average.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import time
+from typing import Any
 
 import numpy as np
 
-from rgbw_service.bench.machine import machine_info, machine_line
+from rgbw_service.bench.machine import (
+    dumps,
+    load_average,
+    load_line,
+    machine_info,
+    machine_line,
+    ratio,
+)
 from rgbw_service.cli import plugins
 from rgbw_service.errors import InputError
 from rgbw_service.radio.rings import Ring
 from rgbw_service.site.default import default_site
+from rgbw_service.track.identity.anchor import AnchorAssigner
 from rgbw_service.track.identity.base import Observation
 from rgbw_service.track.identity.temporal import TemporalIdentity
 from rgbw_service.track.pipeline import LOCALIZER_IDENTITY, LOCALIZER_TRACKING
@@ -55,7 +69,9 @@ def run_bench(
     localizer = params == "localizer"
     tracker = LOCALIZER_TRACKING.build() if localizer else Tracker()
     ident = TemporalIdentity.for_site(site, LOCALIZER_IDENTITY if localizer else None)
-    times, t_track = [], []
+    anchor = AnchorAssigner("hungarian")
+    load0 = load_average()
+    times, t_track, cpu, base = [], [], [], []
     for k in range(frames):
         d = goal - xy
         dist = np.linalg.norm(d, axis=1)
@@ -73,25 +89,34 @@ def run_bench(
             w = p + rng.normal(0.0, 1.0, 2)
             obs.append(Observation(f"dev{i}", tuple(rings), (float(w[0]), float(w[1]))))
         t = round(k * 1000 / FPS)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         tracks = tracker.update(t, det)
         t1 = time.perf_counter()
         ident.on_tracklets(tracker.events)
         ident.observe(t, obs, tracks)
         ident.assign(t, tracks)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
+        anchor.assign(obs, tracks)
+        t3 = time.perf_counter()
         if k >= WARM_UP:  # warm-up: tracks are confirmed, every device heard
             times.append(t2 - t0)
             t_track.append(t1 - t0)
+            cpu.append(c2 - c0)
+            base.append((t1 - t0) + (t3 - t2))
     ms = np.array(times) * 1000.0
+    median, base_median = float(np.median(ms)), float(np.median(base) * 1000.0)
     return {
         "people": people,
         "devices": devices,
         "params": params,
         "frames": len(ms),
-        "ms_per_frame_median": float(np.median(ms)),
+        "ms_per_frame_median": median,
         "ms_per_frame_p95": float(np.percentile(ms, 95)),
+        "cpu_ms_per_frame_median": float(np.median(cpu) * 1000.0),
         "ms_tracker_median": float(np.median(t_track) * 1000.0),
+        "baseline_ms_per_frame_median": base_median,
+        "over_baseline": ratio(median, base_median),
+        "load_average": {"start": load0, "end": load_average()},
         "machine": machine_info(),
     }
 
@@ -121,16 +146,32 @@ def run(args: argparse.Namespace) -> int:
         params=args.params,
     )
     if args.json:
-        print(json.dumps(res))
+        print(dumps(res))
     else:
+        over = res["over_baseline"]
+        load: Any = res["load_average"]
         print(
             f"track + identity ({res['params']} parameters): {res['people']} people, "
             f"{res['devices']} devices: "
-            f"median {res['ms_per_frame_median']:.3f} ms/frame, p95 "
+            f"median {res['ms_per_frame_median']:.3f} ms/frame wall "
+            f"(CPU {res['cpu_ms_per_frame_median']:.3f}), p95 "
             f"{res['ms_per_frame_p95']:.3f} ms (tracker alone {res['ms_tracker_median']:.3f} ms)"
         )
+        print(
+            f"baseline (the tracker + the paper's per-frame Hungarian assignment), same frames: "
+            f"median {res['baseline_ms_per_frame_median']:.3f} ms/frame wall: "
+            + ("n/a" if over is None else f"track + identity takes {over:.2f}× its time")
+        )
         print(machine_line())
+        print(load_line(load["start"], load["end"]))
     return 0
 
 
-plugins.bench(plugins.Entry("track", "tracking + device assignment per frame", add_arguments, run))
+plugins.bench(
+    plugins.Entry(
+        "track",
+        "tracking + device assignment per frame vs the paper's Hungarian",
+        add_arguments,
+        run,
+    )
+)
