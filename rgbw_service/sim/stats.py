@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rgbw_service.errors import InputError, RgbwError
 from rgbw_service.radio.pathloss import closed_form_radius
 from rgbw_service.recording.reader import Recording, TruthRow
 from rgbw_service.site.model import Site
@@ -162,12 +163,12 @@ def fig2_statistics(site: Site, items: Iterable[object]) -> Fig2Stats:
 
     Raises
     ------
-    ValueError
-        when fewer than 30 readings can be paired with truth.
+    InputError
+        (a ``ValueError``) when fewer than 30 readings can be paired with truth.
     """
     r_true, r_closed, rss, antenna = radio_readings(site, items)
     if len(r_true) < 30:
-        raise ValueError(f"need at least 30 RSS readings paired with truth, got {len(r_true)}")
+        raise InputError(f"need at least 30 RSS readings paired with truth, got {len(r_true)}")
     err = r_closed - r_true
     order = np.argsort(r_true, kind="stable")
     third = len(order) // 3
@@ -199,7 +200,10 @@ def recording_statistics(directory: str) -> Fig2Stats:
     rec = Recording(directory)
     items: list[object] = [m for _, _, m in rec.messages()]
     items.extend(rec.truth_rows())
-    return fig2_statistics(rec.site, items)
+    try:
+        return fig2_statistics(rec.site, items)
+    except InputError as exc:
+        raise InputError(f"{directory}: {exc}") from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -210,8 +214,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("recordings", nargs="+", help="recording directories (with truth.csv)")
     args = parser.parse_args(argv)
     for d in args.recordings:
+        try:
+            stats = recording_statistics(d)
+        except RgbwError as exc:  # a bad recording: one line, exit 2, as the rgbw commands do
+            print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+            return 2
         print(f"== {d}")
-        print(recording_statistics(d).table())
+        print(stats.table())
     return 0
 
 

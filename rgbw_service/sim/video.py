@@ -22,7 +22,8 @@ frame j.
 
 Every random draw comes from the seed's stream 6 (``SeedSequence(seed, spawn_key=(6, …))``),
 which the recording's six streams (0–5) never use: rendering a video changes nothing in the
-recording, and the same config gives the same frames (and the same file bytes).
+recording, and the same config gives the same frames (and, in an ``.avi`` file, the same file
+bytes; FFmpeg's ``.mkv`` muxer writes random UIDs into the header).
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ class _Renderer:
         self.p = params
         root = np.random.SeedSequence(config.seed, spawn_key=(STREAM,))
         s_room, _, s_frames, s_light = root.spawn(4)
-        self.room = _room(self.hi, np.random.default_rng(s_room))
+        self.room = _room(self.hi, site.ground, np.random.default_rng(s_room))
         self.rng = np.random.default_rng(s_frames)
         light_rng = np.random.default_rng(s_light)
         self.side_light = float(light_rng.uniform(-0.8, 0.8))
@@ -385,7 +386,8 @@ def render_video(
 
     Arguments as in :func:`video_frames`; the file has ``lead_in + config.n_frames`` frames of
     (scale · H, scale · W) pixels at ``config.fps``. ``progress.update(1)`` is called once per
-    frame written. Same config and arguments → the same bytes.
+    frame written. Same config and arguments → the same frames, and the same bytes in an
+    ``.avi`` file (an ``.mkv`` file's header holds random UIDs).
     """
     p = params or VideoParams()
     frames = video_frames(config, site, camera=camera, scale=scale, lead_in=lead_in, params=p)

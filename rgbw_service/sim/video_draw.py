@@ -13,14 +13,13 @@ import numpy as np
 from rgbw_service.errors import InputError
 from rgbw_service.sim.config import SimConfig
 from rgbw_service.site.camera import camera_center, normalized_P
-from rgbw_service.site.model import Camera, Site
+from rgbw_service.site.model import Camera, Ground, Site
 
 STREAM = 6  # the seed's child stream of the video (the recording uses children 0–5)
 SUPER = 4  # supersampling of the people's edges
 SHIFT = 3  # fixed-point bits of cv2's sub-pixel polygon coordinates
 _TILE_M = 0.5
-_WALL_X = 9.6  # the room's far walls, beyond the world's border (ground + 1 m)
-_WALL_Y = 9.6
+_WALL_GAP_M = 1.6  # the room's far walls stand this far beyond the ground area (world + 0.6 m)
 
 
 @dataclass(frozen=True)
@@ -87,11 +86,24 @@ def scaled_camera(camera: Camera, scale: int) -> Camera:
 
 
 # -- the room ---------------------------------------------------------------------------------
-def _room(camera: Camera, rng: np.random.Generator, *, supersample: int = 2) -> np.ndarray:
+def _far_walls(ground: Ground, centre: np.ndarray) -> tuple[float, float]:
+    """The x and y of the room's two far walls: :data:`_WALL_GAP_M` beyond the ground area on
+    the sides away from a camera at ``centre`` (x = y = 9.6 m for the default site)."""
+    cx, cy = (ground.x_min + ground.x_max) / 2.0, (ground.y_min + ground.y_max) / 2.0
+    wall_x = ground.x_max + _WALL_GAP_M if centre[0] <= cx else ground.x_min - _WALL_GAP_M
+    wall_y = ground.y_max + _WALL_GAP_M if centre[1] <= cy else ground.y_min - _WALL_GAP_M
+    return wall_x, wall_y
+
+
+def _room(
+    camera: Camera, ground: Ground, rng: np.random.Generator, *, supersample: int = 2
+) -> np.ndarray:
     """The empty room as the camera sees it, float32 ndarray of shape (H, W, 3), BGR 0–255.
 
     Every pixel's ray (``supersample``² rays per pixel, averaged) hits the floor ``z = 0`` or
-    one of the far walls ``x = 9.6`` and ``y = 9.6``.
+    one of the two far walls of :func:`_far_walls`, beyond the world's border; the wall
+    features and the lamp are placed relative to the ground area, so that every site gets the
+    same room around its ground. A ray that hits neither (the sky) stays black.
     """
     ss = supersample
     W, H = camera.width * ss, camera.height * ss
@@ -101,14 +113,17 @@ def _room(camera: Camera, rng: np.random.Generator, *, supersample: int = 2) -> 
     u, v = np.arange(W) + 0.5, np.arange(H) + 0.5
     # ray directions, (H, W) each: d = M⁻¹ (u, v, 1)
     d = [Minv[c, 0] * u[None, :] + Minv[c, 1] * v[:, None] + Minv[c, 2] for c in range(3)]
+    wall_x, wall_y = _far_walls(ground, C)
+    # only walls in front of the camera: the ray must head towards them (t > 0)
+    sx, sy = math.copysign(1.0, wall_x - C[0]), math.copysign(1.0, wall_y - C[1])
     with np.errstate(divide="ignore", invalid="ignore"):
         t_floor = np.where(d[2] < -1e-9, -C[2] / d[2], np.inf)
-        t_wx = np.where(d[0] > 1e-9, (_WALL_X - C[0]) / d[0], np.inf)
-        t_wy = np.where(d[1] > 1e-9, (_WALL_Y - C[1]) / d[1], np.inf)
+        t_wx = np.where(sx * d[0] > 1e-9, (wall_x - C[0]) / d[0], np.inf)
+        t_wy = np.where(sy * d[1] > 1e-9, (wall_y - C[1]) / d[1], np.inf)
     t = np.minimum(np.minimum(t_floor, t_wx), t_wy)
     t = np.where(np.isfinite(t), t, 1e3)
     hit = np.stack([C[c] + t * d[c] for c in range(3)], axis=-1)
-    img = np.empty((H, W, 3), np.float32)
+    img = np.zeros((H, W, 3), np.float32)
 
     # floor: 0.5 m vinyl tiles, two tones in a checkerboard, each tile a little different,
     # dark grout lines, brighter under the ceiling lamp at the room's centre
@@ -121,14 +136,16 @@ def _room(camera: Camera, rng: np.random.Generator, *, supersample: int = 2) -> 
     base = np.where(even, [150.0, 158.0, 165.0], [128.0, 138.0, 148.0])
     fx, fy = x / _TILE_M - ix, y / _TILE_M - iy
     grout = np.minimum(np.minimum(fx, 1 - fx), np.minimum(fy, 1 - fy)) < 0.02
-    lamp = 0.78 + 0.28 * np.exp(-((x - 4.0) ** 2 + (y - 4.0) ** 2) / 40.0)
+    lamp_x, lamp_y = (ground.x_min + ground.x_max) / 2.0, (ground.y_min + ground.y_max) / 2.0
+    lamp = 0.78 + 0.28 * np.exp(-((x - lamp_x) ** 2 + (y - lamp_y) ** 2) / 40.0)
     gain = tile_var[ix % 64, iy % 64] * lamp * np.where(grout, 0.62, 1.0)
     img[floor] = base * gain[:, None]
 
     # walls: off-white paint, a dark skirting board, a door, a whiteboard, a poster
+    origin = (ground.x_min, ground.y_min)  # the features' positions along the walls
     for wall_t, k, shade in ((t_wx, 1, 0.93), (t_wy, 0, 0.82)):
         m = (t == wall_t) & ~floor
-        along, z = hit[m, k], hit[m, 2]
+        along, z = hit[m, k] - origin[k], hit[m, 2]
         col = np.array([196.0, 204.0, 212.0]) * shade * (1.0 - 0.05 * z / 3.0)[:, None]
         col[z < 0.1] = [60.0, 62.0, 66.0]
         if k == 1:
