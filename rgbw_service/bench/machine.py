@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import platform
 from pathlib import Path
-from typing import Any
 
-import numpy as np
+from rgbw_service.jsonout import dumps as dumps
 
 
 def cpu_model() -> str:
@@ -61,23 +59,6 @@ def ratio(num: float, den: float) -> float | None:
     if not (math.isfinite(num) and math.isfinite(den)) or den <= 0:
         return None
     return num / den
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-def dumps(obj: Any, *, indent: int | None = None) -> str:
-    """Strict JSON of a benchmark's result: NaN and ±∞ (a figure with no data) become null."""
-    return json.dumps(_finite(obj), indent=indent, allow_nan=False)
 
 
 def rss_mb(pid: int | None = None) -> float:

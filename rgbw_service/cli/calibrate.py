@@ -30,9 +30,17 @@ def register(sub: Any) -> None:
     p.add_argument("recording", type=Path, help="calibration recording (rgbw.recording/1)")
     p.add_argument("-o", "--output", type=Path, required=True, help="model file to write")
     p.add_argument("--force", action="store_true", help="overwrite -o if it exists")
-    p.add_argument("--lags", type=int, default=ModelParams.lags, help="time steps of Eq. 4")
     p.add_argument(
-        "--window-ms", type=int, default=ModelParams.window_ms, help="max age of a lag, ms"
+        "--lags",
+        type=int,
+        default=ModelParams.lags,
+        help=f"time steps of Eq. 4 (default {ModelParams.lags})",
+    )
+    p.add_argument(
+        "--window-ms",
+        type=int,
+        default=ModelParams.window_ms,
+        help=f"max age of a lag, ms (default {ModelParams.window_ms})",
     )
     p.add_argument(
         "--no-grid",
@@ -40,7 +48,7 @@ def register(sub: Any) -> None:
         action="store_false",
         help="skip the cross-validated choice of the SVM's C and γ",
     )
-    p.add_argument("--seed", type=int, default=0, help="subsampling seed")
+    p.add_argument("--seed", type=int, default=0, help="subsampling seed (default 0)")
     p.set_defaults(func=run)
 
 

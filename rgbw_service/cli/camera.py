@@ -38,9 +38,20 @@ def register(sub: Any) -> None:
     p.add_argument("--site", type=Path, required=True, help="site file")
     p.add_argument("--camera", required=True, help="the camera's id in the site file")
     p.add_argument("--source", required=True, help="video file, rtsp://… URL or device index")
-    p.add_argument("--max-fps", type=float, default=None, help="cap on the capture rate")
-    p.add_argument("--method", choices=("mog2", "knn"), default="mog2")
-    p.add_argument("--learning-frames", type=int, default=30, help="background-only frames")
+    p.add_argument(
+        "--max-fps",
+        type=float,
+        default=None,
+        help="cap on the capture rate, frames/s (default: none)",
+    )
+    subtractors = ("mog2", "knn")  # OpenCV's background subtractors
+    p.add_argument("--method", choices=subtractors, default="mog2", help="(default mog2)")
+    p.add_argument(
+        "--learning-frames",
+        type=int,
+        default=30,
+        help="background-only frames at the start (default 30)",
+    )
     p.add_argument("--loop", action="store_true", help="start a file again at its end")
     p.add_argument("--id", dest="ident", default=None, help="agent id (default: the camera id)")
     add_zenoh_arguments(p)

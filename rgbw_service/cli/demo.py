@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
 import math
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from rgbw_service import jsonout
 from rgbw_service.errors import InputError
 
 
@@ -19,17 +21,32 @@ def register(sub: Any) -> None:
         "demo",
         help="simulate a crowded site and run the live service on it over in-process Zenoh",
     )
-    p.add_argument("--people", type=int, default=10)
-    p.add_argument("--seconds", type=float, default=20.0, help="length of the live scene")
-    p.add_argument("--seed", type=int, default=7, help="scene seed (the calibration uses another)")
+    p.add_argument("--people", type=int, default=10, help="people in the scene (default 10)")
+    p.add_argument(
+        "--seconds", type=float, default=20.0, help="length of the live scene, s (default 20)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=7, help="scene seed (default 7; the calibration uses another)"
+    )
     p.add_argument(
         "--method",
         default="cascade",
         help="localization method (default cascade, as rgbw-serve; ring-only is the lightest: "
         "the demo runs the replay, the service and the console in one process)",
     )
-    p.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="pictures here")
-    p.add_argument("--json", action="store_true", help="print the final figures as JSON")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        default=Path("out/demo"),
+        help="write the pictures here (default out/demo)",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the final figures as one strict JSON object on stdout (NaN as null); "
+        "the steps and the live view go to stderr",
+    )
     p.set_defaults(func=run)
 
 
@@ -58,7 +75,9 @@ def run(args: argparse.Namespace) -> int:
     from rgbw_service.demo.live import run_demo
 
     check_args(args)
-    with tempfile.TemporaryDirectory(prefix="rgbw-demo-") as tmp:
+    # with --json, stdout carries the JSON alone: the demo's steps and live view go to stderr
+    console = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
+    with tempfile.TemporaryDirectory(prefix="rgbw-demo-") as tmp, console:
         res = run_demo(
             Path(tmp),
             people=args.people,
@@ -68,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
             out=args.output,
         )
     if args.json:
-        print(json.dumps(res, default=float))
+        print(jsonout.dumps(res))
         return 0
     live, off = res["live"], res["offline"]
     print()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Mapping
@@ -12,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbw_service import jsonout
 from rgbw_service.cli.progress import Progress
 from rgbw_service.errors import InputError, RecordingError
 from rgbw_service.evaluation.breakdown import Breakdown
@@ -69,7 +69,8 @@ def register(sub: Any) -> None:
         choices=("temporal", "hungarian", "greedy"),
         default=None,
         help="localization task: score what rgbw-serve publishes — the method's detections "
-        "through the tracker and this identity method — instead of the raw detections",
+        "through the tracker and this identity method (temporal, hungarian or greedy) — "
+        "instead of the raw detections",
     )
     p.add_argument(
         "--breakdown",
@@ -77,7 +78,11 @@ def register(sub: Any) -> None:
         help="localization task: add recall and error by distance from the camera and by "
         "occlusion (by_range, by_visibility; see evaluation/breakdown.py)",
     )
-    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the scores as one strict JSON object on stdout (NaN as null)",
+    )
     p.set_defaults(func=run)
 
 
@@ -85,17 +90,6 @@ def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return "nan" if math.isnan(v) else f"{v:.3f}"
     return str(v)
-
-
-def _json_safe(v: Any) -> Any:
-    """NaN (a score with nothing to count) becomes null: strict JSON has no NaN."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_json_safe(x) for x in v]
-    return v
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -212,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
         out.update(bd.as_dict())
     out["left_out"] = dict(sorted(scan.left_out.items()))
     if args.json:
-        print(json.dumps(_json_safe(out)))
+        print(jsonout.dumps(out))
     else:
         left_out = out.pop("left_out")
         for k, v in out.items():
@@ -245,7 +239,7 @@ def _run_identity(rec: Recording, args: argparse.Namespace, scan: RecordingScan)
     out = identity_summary(run_, args.method)
     left_out = dict(sorted(scan.left_out.items()))
     if args.json:
-        print(json.dumps(_json_safe({**out, "left_out": left_out})))
+        print(jsonout.dumps({**out, "left_out": left_out}))
     else:
         for k, v in out.items():
             print(f"{k}: {_fmt(v)}")

@@ -37,21 +37,49 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rgbw",
         description="RGB-W: locate and track people from one RGB camera and their phones' RSS.",
     )
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0, help="more logging (-vv: debug)"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         module = importlib.import_module(name)
         # Commands that group plugins (experiment, bench) are listed only once one exists.
         if getattr(module, "available", lambda: True)():
             module.register(sub)
+    _add_verbose_after(parser)
     return parser
+
+
+def _add_verbose_after(parser: argparse.ArgumentParser) -> None:
+    """``-v`` also after the command (``rgbw eval REC -v`` as ``rgbw -v eval REC``): added to
+    every command's own parser (the innermost: ``rgbw site init``, ``rgbw bench rings``). Its
+    count is kept apart (``verbose_after``) and added to the count before the command."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in dict.fromkeys(action.choices.values()):  # aliases share a parser
+                _add_verbose_after(child)
+            return
+    if "-v" not in parser._option_string_actions:
+        parser.add_argument(
+            "-v",
+            "--verbose",
+            dest="verbose_after",
+            action="count",
+            default=0,
+            help="more logging (-vv: debug), as rgbw -v",
+        )
+
+
+def verbosity(args: argparse.Namespace) -> int:
+    """How many ``-v`` were given, before and after the command."""
+    return int(args.verbose) + int(getattr(args, "verbose_after", 0))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
-        level=logging.WARNING - 10 * min(args.verbose, 2),
+        level=logging.WARNING - 10 * min(verbosity(args), 2),
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
     if not getattr(args, "func", None):
@@ -70,9 +98,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rgbw {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"rgbw {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return _interrupted(args.command)
+    except SystemError as exc:
+        # Ctrl-C while compiled code (Numba) calls back into Python reaches us as a SystemError
+        # whose cause is the KeyboardInterrupt
+        if not _from_interrupt(exc):
+            raise
+        return _interrupted(args.command)
     return code
+
+
+def _interrupted(command: str) -> int:
+    print(f"rgbw {command}: interrupted", file=sys.stderr)
+    return 130
+
+
+def _from_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised because of a KeyboardInterrupt (its cause or context)."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
 
 
 if __name__ == "__main__":

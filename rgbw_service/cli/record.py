@@ -37,8 +37,13 @@ def register(sub: Any) -> None:
     p.add_argument("--site", type=Path, required=True, help="site file")
     p.add_argument("-o", "--output", type=Path, required=True, help="recording directory")
     p.add_argument("--outputs", action="store_true", help="also record occupancy and identity")
-    p.add_argument("--seconds", type=float, default=None, help="stop after this long")
-    p.add_argument("--reorder-ms", type=int, default=2000, help="reorder buffer, ms")
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        help="stop after this long, s (default: at Ctrl-C or SIGTERM)",
+    )
+    p.add_argument("--reorder-ms", type=int, default=2000, help="reorder buffer, ms (default 2000)")
     p.add_argument(
         "--force",
         action="store_true",

@@ -45,8 +45,10 @@ def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
         "replay", help="publish a recording onto Zenoh with its original timing"
     )
-    p.add_argument("recording", type=Path)
-    p.add_argument("--speed", type=float, default=1.0, help="time factor (2 = twice as fast)")
+    p.add_argument("recording", type=Path, help="recording directory (rgbw.recording/1)")
+    p.add_argument(
+        "--speed", type=float, default=1.0, help="time factor (2 = twice as fast; default 1)"
+    )
     p.add_argument("--loop", action="store_true", help="start again at the end, times shifted")
     p.add_argument(
         "--retime", action="store_true", help="shift all times so the first record is now"

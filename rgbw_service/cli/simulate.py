@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +11,7 @@ from pydantic import ValidationError
 
 from rgbw_service.cli.progress import Progress
 from rgbw_service.errors import InputError
-from rgbw_service.recording.output import check_output
+from rgbw_service.recording.output import RECORDING_FILES, check_output
 from rgbw_service.sim import SimConfig, render_video, simulate
 from rgbw_service.site.default import default_site
 from rgbw_service.site.model import Site, load_site
@@ -29,7 +30,12 @@ def register(subparsers: Any) -> None:
             "obliquely by one camera, phones heard by up to four antennas. Same seed, same bytes."
         ),
     )
-    p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
+    p.add_argument(
+        "--preset",
+        choices=("indoor", "outdoor"),
+        default="indoor",
+        help="the paper's set-up to simulate (default indoor)",
+    )
     p.add_argument(
         "--force",
         action="store_true",
@@ -60,8 +66,10 @@ def register(subparsers: Any) -> None:
         help="simulate on this site (an rgbw.site/1 file or a recording directory): its ground, "
         "camera (pose and mask size), person model and antennas; default the embedded 8 × 8 m lab",
     )
-    p.add_argument("--seconds", type=float, default=60.0, help="duration (default 60)")
-    p.add_argument("--fps", type=float, default=15.0, help="camera frame rate (default 15)")
+    p.add_argument("--seconds", type=float, default=60.0, help="duration, s (default 60)")
+    p.add_argument(
+        "--fps", type=float, default=15.0, help="camera frame rate, frames/s (default 15)"
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
         "--calibration",
@@ -73,7 +81,8 @@ def register(subparsers: Any) -> None:
         "--video",
         metavar="FILE",
         default=None,
-        help="also render the camera's RGB video of the scene to FILE (MJPG: .avi or .mkv)",
+        help="also render the RGB video of the site's first camera to FILE (MJPG: .avi, "
+        "byte-identical for one seed; or .mkv, whose container header differs between runs)",
     )
     p.add_argument(
         "--video-scale",
@@ -208,26 +217,54 @@ def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimC
         raise InputError(f"{flag}: {msg[0].lower() + msg[1:]} (got {err.get('input')!r})") from None
 
 
+def _interrupted(what: str) -> int:
+    """Ctrl-C: say what was removed (``what``), exit code 130 (as ``rgbw`` for an interrupt)."""
+    print(f"rgbw simulate: interrupted: {what}", file=sys.stderr)
+    return 130
+
+
+def _remove_recording(out: Path, *, existed: bool) -> None:
+    """Remove an interrupted run's recording files from ``out`` (all this run's: an old
+    recording's were removed before it started), and ``out`` itself if the run created it."""
+    for name in RECORDING_FILES:
+        (out / name).unlink(missing_ok=True)
+    if not existed and out.is_dir() and not any(out.iterdir()):
+        out.rmdir()
+
+
 def run(args: argparse.Namespace) -> int:
     site = site_from_args(args)
     config = config_from_args(args, site)
     stale = check_paths(args, site)  # before the long work
     for path in stale:  # --force: the old recording's files
         path.unlink()
-    with Progress(config.n_frames, "simulate") as progress:
-        out = simulate(config, args.output, site=site, progress=progress)
+    output = Path(args.output)
+    existed = output.exists()
+    try:
+        with Progress(config.n_frames, "simulate") as progress:
+            out = simulate(config, args.output, site=site, progress=progress)
+    except KeyboardInterrupt:
+        # a shorter recording whose meta.json says --seconds must not pass for a whole one
+        _remove_recording(output, existed=existed)
+        return _interrupted(f"removed the incomplete recording in {output}")
     print(f"wrote {out} ({config.n_frames} frames, {config.seconds:g} s, preset {config.preset})")
     if args.video is not None:
         scale = 4 if args.video_scale is None else args.video_scale
         lead = 30 if args.video_lead_in is None else args.video_lead_in
-        with Progress(lead + config.n_frames, "video") as progress:
-            video = render_video(
-                config,
-                args.video,
-                site=site,
-                scale=scale,
-                lead_in=lead,
-                progress=progress,
+        try:
+            with Progress(lead + config.n_frames, "video") as progress:
+                video = render_video(
+                    config,
+                    args.video,
+                    site=site,
+                    scale=scale,
+                    lead_in=lead,
+                    progress=progress,
+                )
+        except KeyboardInterrupt:
+            Path(args.video).unlink(missing_ok=True)
+            return _interrupted(
+                f"removed the incomplete video {args.video} (the recording is whole)"
             )
         print(
             f"wrote {video} ({lead} empty frames, then the recording's {config.n_frames}; "

@@ -6,12 +6,12 @@ it got; the command then exits with code 2.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from rgbw_service.errors import InputError
+from rgbw_service.jsonout import json_safe as json_safe
 
 
 def check_sim(config: Mapping[str, Any], flags: Mapping[str, str]) -> None:
@@ -73,14 +73,3 @@ def check_plot(path: Path | None) -> None:
 
     check_plot_path(path)
     check_file_to_write(path, "--plot", "an image file")
-
-
-def json_safe(v: Any) -> Any:
-    """``v`` with every non-finite float as None (JSON has no NaN), keys as strings."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {str(k): json_safe(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [json_safe(x) for x in v]
-    return v
