@@ -272,3 +272,17 @@ def test_site_show_writes_a_png(tmp_path: Path, capsys: pytest.CaptureFixture[st
 def test_plot_site_without_antennas(tmp_path: Path) -> None:
     site = default_site().model_copy(update={"antennas": ()})
     assert plot_site(site, tmp_path / "a.svg").read_text().lstrip().startswith("<?xml")
+
+
+@pytest.mark.parametrize("flag", ["-o", "--out", "--output"])
+def test_init_takes_the_output_flag_of_the_other_commands(tmp_path: Path, flag: str) -> None:
+    """``-o`` and ``--output`` as for simulate, record, calibrate and demo; ``--out`` kept."""
+    out = tmp_path / "s.json"
+    argv = [
+        "site", "init", "--site", "hall", "--area", "0,0,10,6", "--step", "0.25",
+        "--camera-at=-0.5,-0.5", "--camera-height", "3.5", "--camera-tilt", "30",
+        "--camera-hfov", "100", "--antenna", "A1:0,0", "--antenna", "A2:10,6,2",
+        flag, str(out),
+    ]  # fmt: skip
+    assert run(argv) == 0
+    assert load_site(out).site == "hall"

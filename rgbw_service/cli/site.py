@@ -154,7 +154,14 @@ def register(subparsers: Any) -> None:
     )
     i.add_argument("--rss0", help="antennas' RSS at 1 m, dBm, -120 to 0 (default -55)")
     i.add_argument("--beta", help="antennas' path-loss exponent, in (1, 6] (default 3.5)")
-    i.add_argument("--out", default="site.json", help="file to write (default site.json)")
+    i.add_argument(
+        "-o",
+        "--out",
+        "--output",
+        dest="out",
+        default="site.json",
+        help="file to write (default site.json; -o and --output as for the other commands)",
+    )
     i.add_argument(
         "--force",
         action="store_true",
@@ -174,7 +181,9 @@ def register(subparsers: Any) -> None:
     )
     c.add_argument("--site", help="a site file whose camera gets the new P (with --out)")
     c.add_argument("--camera", help="which camera of --site (default: the first)")
-    c.add_argument("--out", help="where to write the updated site (with --site)")
+    c.add_argument(
+        "-o", "--out", "--output", dest="out", help="where to write the updated site (with --site)"
+    )
     c.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     c.set_defaults(func=run_calibrate)
 

@@ -332,7 +332,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"localizer name, {NOISY_TRUTH} or {NOISY_TRUTH}:SD:MISS (truth + N(0, SD²), misses)",
     )
     p.add_argument("--calib-offset", type=int, default=50_000, help="calibration seed offset")
-    p.add_argument("--calib-seconds", type=float, default=120.0)
+    p.add_argument(
+        "--calib-seconds",
+        "--calibration-seconds",
+        dest="calib_seconds",
+        type=float,
+        default=120.0,
+        help="length of each seed's calibration walk, s (default 120; --calibration-seconds as "
+        "for the other experiments)",
+    )
     p.add_argument("--workdir", type=Path, default=None, help="keep recordings here")
     p.add_argument("--allow-tuning-seeds", action="store_true")
     p.add_argument(
