@@ -215,6 +215,7 @@ def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
         (["table3", "--seeds", "1000", "1000"], "--seeds: expected distinct values"),
         (["table3", "--seeds", "5"], "--seeds: [5] were used for tuning; pass --allow-tuning"),
         (["table3", "--calib-seconds", "0"], "--calib-seconds: Input should be greater than 0"),
+        (["table3", "--calibration-seconds", "0"], "--calib-seconds: Input should be greater"),
         (["table3", "--calib-offset", "-5000"], "--calib-offset (+ --seeds): Input should be"),
         (["table3", "--param", "memory_s=1", "--param", "memory_s=2"], "--param memory_s: given"),
         (["table3", "--plot", "{tmp}/no/such/dir/p.png"], "--plot: the directory"),
