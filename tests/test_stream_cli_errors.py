@@ -142,6 +142,9 @@ def test_recorder_and_fuser_raise_input_errors() -> None:
         (["--identity-ttl-s", "nan"], "--identity-ttl-s: expected a positive time, got nan s"),
         (["--camera", "nope"], "--camera: site 'lab' has no camera 'nope'"),
         (["--state-dir", "st"], "--state-dir: only with self-calibration, which needs --model"),
+        # the default method, the cascade, needs a model: said before any session opens
+        (["--method", "cascade"], "--model: method 'cascade' needs a fitted radio model"),
+        (["--model", "missing.json"], "--model missing.json: no such file"),
     ],
 )
 def test_serve_refuses_bad_values_before_a_session(
@@ -158,28 +161,6 @@ def test_serve_refuses_bad_values_before_a_session(
     assert f"rgbw-serve: error: {message}" in err and "Traceback" not in err
     assert main(["serve", *base, *_loopback()]) == 2
     assert f"rgbw serve: error: {message}" in capsys.readouterr().err
-
-
-@pytest.mark.parametrize(
-    ("flags", "message"),
-    [
-        ([], "--model: method 'cascade' needs a fitted radio model (rgbw calibrate)"),
-        (["--model", "missing.json"], "--model missing.json: no such file"),
-    ],
-)
-def test_serve_refuses_a_missing_model_before_a_session(
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-    no_session: None,
-    flags: list[str],
-    message: str,
-) -> None:
-    """The default method (the cascade) needs a model: said before any session opens."""
-    write_scene(tmp_path, frames=2)
-    base = ["--site", str(tmp_path / "site.json"), *flags]
-    assert serve_cli.main([*base, *_loopback()]) == 2
-    err = capsys.readouterr().err
-    assert f"rgbw-serve: error: {message}" in err and "Traceback" not in err
 
 
 def _flags(text: str) -> list[str]:
