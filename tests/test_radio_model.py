@@ -136,3 +136,14 @@ def test_garbage_model_file_is_refused(tmp_path: Path) -> None:
         load_model(path, site)
     with pytest.raises(ModelError, match="cannot read"):
         load_model(tmp_path / "missing.model", site)
+
+
+def test_a_file_that_is_not_msgpack_says_why(tmp_path: Path) -> None:
+    """msgpack's FormatError has no text: the reason was an empty ``()``."""
+    from rgbw_service.errors import ModelError
+    from rgbw_service.site.default import default_site
+
+    path = tmp_path / "m.rgbw"
+    path.write_bytes(b"\xc1")  # the one byte msgpack never uses
+    with pytest.raises(ModelError, match=r"not a msgpack model file \(FormatError\)"):
+        load_model(path, default_site())

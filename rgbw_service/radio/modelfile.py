@@ -206,6 +206,13 @@ def read_model(path: str | Path, site: Site) -> RadioModel:
         raise ModelError(f"{p}: cannot read the model file: {exc.strerror}") from None
     try:
         data = msgpack.unpackb(raw, raw=False, strict_map_key=True)
-    except (ValueError, msgpack.ExtraData, msgpack.FormatError, msgpack.StackError) as exc:
-        raise ModelError(f"{p}: not a msgpack model file ({exc})") from None
+    except (
+        ValueError,
+        TypeError,
+        msgpack.ExtraData,
+        msgpack.FormatError,
+        msgpack.StackError,
+    ) as exc:
+        reason = str(exc) or type(exc).__name__  # some msgpack errors carry no text
+        raise ModelError(f"{p}: not a msgpack model file ({reason})") from None
     return parse_model(data, site, source=str(p))
