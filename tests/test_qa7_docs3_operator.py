@@ -1,7 +1,7 @@
 """The integrator's documents (docs/protocol.md, docs/phone_bridge.md, docs/camera.md) against
 the code: what the bridge's status queryable holds, the bridge's routes, the zenoh-pico sketch's
-buffer, the consumer snippet's scouting, and a known defect of the camera agent's matching
-count (strict xfail)."""
+buffer, the consumer snippet's scouting, and the camera agent's first masks through a router
+(delivered, so not counted unmatched)."""
 
 from __future__ import annotations
 
@@ -144,11 +144,6 @@ class _Frames:
         return False
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (docs/camera.md): the first mask's matching status is read before "
-    "the router has answered for the new publisher",
-)
 def test_first_mask_delivered_through_a_router_is_not_counted_unmatched() -> None:
     port = free_port()
     endpoint = (f"tcp/127.0.0.1:{port}",)

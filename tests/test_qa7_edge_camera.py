@@ -191,8 +191,11 @@ class _Matching(MemoryPublisher):
 
 
 def test_masks_no_subscriber_matches_are_counted_and_logged(
-    caplog: pytest.LogCaptureFixture,
+    caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    import rgbw_service.camera.agent as agent_module
+
+    monkeypatch.setattr(agent_module, "MATCHING_GRACE_S", 0.0)  # trust the status at once
     pub = _Matching([True, False, False, False, True, True])
     agent = CameraAgent(
         default_site(),
@@ -228,3 +231,19 @@ def test_zenoh_publisher_tells_whether_a_subscriber_matches() -> None:
             time.sleep(0.01)
         assert pub.matching(key) is True
         undeclare(sub)
+
+
+def test_no_mask_is_counted_unmatched_while_the_publisher_is_new() -> None:
+    """Right after the first put Zenoh has not yet told the new publisher about the
+    subscribers: within MATCHING_GRACE_S a 'no match' is not trusted (nor logged)."""
+    pub = _Matching([False, False, False])
+    agent = CameraAgent(
+        default_site(),
+        "cam0",
+        lambda: _Frames(np.zeros((240, 320, 3), np.uint8)),
+        pub,
+        extractor=ForegroundExtractor(learning_frames=0),
+        sleep=lambda s: None,
+    )
+    c = agent.run(max_frames=3)  # well within the grace
+    assert c["published"] == 3 and c["unmatched"] == 0

@@ -32,6 +32,10 @@ from rgbw_service.wire import codec, keys
 
 log = logging.getLogger(__name__)
 
+MATCHING_GRACE_S = 1.0
+"""For this long after its first mask the agent does not count masks as ``unmatched``: a new
+publisher learns who subscribes only after a round trip to the router, s."""
+
 
 class CameraAgent:
     """Publish the foreground masks of one camera of a site.
@@ -83,6 +87,7 @@ class CameraAgent:
         self.counters: Counter[str] = Counter()
         self._matching = publisher if isinstance(publisher, MatchingPublisher) else None
         self._unmatched_run = 0  # masks in a row that no subscriber matched
+        self._first_put: float | None = None  # time.monotonic() of the first publish
         self._lock = threading.Lock()
         self.stop_event = threading.Event()
         self.sleep: Callable[[float], object] = self.stop_event.wait if sleep is None else sleep
@@ -109,8 +114,16 @@ class CameraAgent:
             return None
 
     def _note_matching(self) -> None:
-        """Count a mask no subscriber matched; log when that starts and when it ends."""
-        if self._matching is None or self._matching.matching(self.key) is not False:
+        """Count a mask no subscriber matched; log when that starts and when it ends.
+
+        For :data:`MATCHING_GRACE_S` after the first publish the status is not trusted: the
+        first put declares the publisher, and Zenoh tells it about the subscribers (through
+        the router, in client mode) only some milliseconds later."""
+        now = time.monotonic()
+        if self._first_put is None:
+            self._first_put = now
+        unknown = now - self._first_put < MATCHING_GRACE_S
+        if self._matching is None or unknown or self._matching.matching(self.key) is not False:
             if self._unmatched_run:
                 log.warning(
                     "camera %s: subscribers on %s again, after %d undelivered mask(s)",
