@@ -145,6 +145,8 @@ def test_recorder_and_fuser_raise_input_errors() -> None:
         # the default method, the cascade, needs a model: said before any session opens
         (["--method", "cascade"], "--model: method 'cascade' needs a fitted radio model"),
         (["--model", "missing.json"], "--model missing.json: no such file"),
+        # an identity method without a model would be ignored: refused instead
+        (["--identity", "hungarian"], "--identity hungarian: needs --model"),
     ],
 )
 def test_serve_refuses_bad_values_before_a_session(

@@ -47,8 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--identity",
         choices=("temporal", "hungarian", "greedy", "none"),
-        default="temporal",
-        help="device identity method on top of tracking (default temporal; none: detections only)",
+        default=None,
+        help="device identity method on top of tracking (default temporal with --model, none "
+        "without; none: detections only)",
     )
     p.add_argument(
         "--no-self-calibration",
@@ -121,6 +122,13 @@ def check_arguments(args: argparse.Namespace) -> Site:
         raise InputError(
             f"--identity-ttl-s: expected a positive time, got {args.identity_ttl_s:g} s"
         )
+    if args.identity not in (None, "none") and args.model is None:
+        raise InputError(
+            f"--identity {args.identity}: needs --model (tracking and identity read the phones "
+            "through the radio model); without it rgbw-serve only localizes"
+        )
+    if args.identity is None:  # the default: identity wherever a model makes it possible
+        args.identity = "temporal" if args.model is not None else "none"
     if args.state_dir is not None and not (
         args.self_calibration and args.model is not None and args.identity != "none"
     ):
