@@ -202,6 +202,17 @@ def test_camera_refuses_negative_learning_frames(
         ForegroundExtractor(learning_frames=-1)
 
 
+def test_camera_names_the_flag_of_an_unknown_camera(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], no_session: None
+) -> None:
+    site = tmp_path / "site.json"
+    site.write_text(default_site().to_json(), encoding="utf-8")
+    argv = ["camera", "--site", str(site), "--camera", "nope", "--source", "0"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "rgbw camera: error: --camera: site 'lab' has no camera 'nope'" in err
+
+
 def test_camera_warns_when_the_source_ends_during_learning(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -19,7 +19,7 @@ from typing import Any
 from rgbw_service.camera.agent import CameraAgent
 from rgbw_service.camera.source import is_live_spec, open_source
 from rgbw_service.camera.subtract import ForegroundExtractor
-from rgbw_service.errors import InputError
+from rgbw_service.errors import InputError, SiteError
 from rgbw_service.site.model import load_site
 from rgbw_service.transport.presence import Presence
 from rgbw_service.transport.publisher import ZenohPublisher
@@ -96,7 +96,10 @@ def check_file_source(spec: str, extractor: ForegroundExtractor, camera: str) ->
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     check_arguments(args)
     site = load_site(args.site)
-    cam = site.camera(args.camera)
+    try:
+        cam = site.camera(args.camera)
+    except SiteError as exc:
+        raise InputError(f"--camera: {exc}") from None
     extractor = ForegroundExtractor(
         out_size=(cam.width, cam.height), method=args.method, learning_frames=args.learning_frames
     )
