@@ -190,14 +190,9 @@ class _Matching(MemoryPublisher):
         return self.answers[len(self.sent) - 1]
 
 
-def test_masks_no_subscriber_matches_are_counted_and_logged(
-    caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    import rgbw_service.camera.agent as agent_module
-
-    monkeypatch.setattr(agent_module, "MATCHING_GRACE_S", 0.0)  # trust the status at once
-    pub = _Matching([True, False, False, False, True, True])
-    agent = CameraAgent(
+def _matching_agent(pub: _Matching) -> CameraAgent:
+    """An agent on black frames that publishes to ``pub`` without waiting."""
+    return CameraAgent(
         default_site(),
         "cam0",
         lambda: _Frames(np.zeros((240, 320, 3), np.uint8)),
@@ -205,6 +200,16 @@ def test_masks_no_subscriber_matches_are_counted_and_logged(
         extractor=ForegroundExtractor(learning_frames=0),
         sleep=lambda s: None,
     )
+
+
+def test_masks_no_subscriber_matches_are_counted_and_logged(
+    caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import rgbw_service.camera.agent as agent_module
+
+    monkeypatch.setattr(agent_module, "MATCHING_GRACE_S", 0.0)  # trust the status at once
+    pub = _Matching([True, False, False, False, True, True])
+    agent = _matching_agent(pub)
     with caplog.at_level("WARNING", logger="rgbw_service.camera.agent"):
         c = agent.run(max_frames=6)
     assert c["published"] == 6 and c["unmatched"] == 3
@@ -237,13 +242,6 @@ def test_no_mask_is_counted_unmatched_while_the_publisher_is_new() -> None:
     """Right after the first put Zenoh has not yet told the new publisher about the
     subscribers: within MATCHING_GRACE_S a 'no match' is not trusted (nor logged)."""
     pub = _Matching([False, False, False])
-    agent = CameraAgent(
-        default_site(),
-        "cam0",
-        lambda: _Frames(np.zeros((240, 320, 3), np.uint8)),
-        pub,
-        extractor=ForegroundExtractor(learning_frames=0),
-        sleep=lambda s: None,
-    )
+    agent = _matching_agent(pub)
     c = agent.run(max_frames=3)  # well within the grace
     assert c["published"] == 3 and c["unmatched"] == 0
