@@ -113,7 +113,8 @@ class ClockPolicy:
             return Correction(estimate_ms)
         return Correction(
             0,
-            f"the device clock is off by {estimate_ms / 1000:+.1f} s from the server's "
+            f"the device clock is {abs(estimate_ms) / 1000:.1f} s "
+            f"{'behind' if estimate_ms > 0 else 'ahead of'} the server's "
             f"(median of recent requests); at most ±{self.max_skew_ms / 1000:g} s is corrected",
         )
 

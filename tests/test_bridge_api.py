@@ -175,7 +175,7 @@ CASES = [
             (
                 0,
                 "samples.0.t",
-                "the device clock is off by +3600.0 s from the server's (median of recent "
+                "the device clock is 3600.0 s behind the server's (median of recent "
                 "requests); at most ±300 s is corrected",
             ),
         ),

@@ -69,3 +69,15 @@ def test_settings_refuse_inconsistent_limits() -> None:
         BridgeSettings(clock_tolerance_ms=10, max_clock_skew_ms=5)
     with pytest.raises(ValidationError):
         BridgeSettings(max_sample=3)  # type: ignore[call-arg]
+
+
+def test_clock_reason_says_behind_or_ahead() -> None:
+    """The reason says which way the device's clock is off (a signed offset read backwards)."""
+    from phone_bridge.clock import ClockPolicy
+
+    policy = ClockPolicy(tolerance_ms=500, max_skew_ms=300_000, max_age_ms=86_400_000,
+                         max_ahead_ms=60_000)  # fmt: skip
+    behind = policy.correction(3_600_000).reason
+    ahead = policy.correction(-3_600_000).reason
+    assert behind is not None and "3600.0 s behind the server's" in behind
+    assert ahead is not None and "3600.0 s ahead of the server's" in ahead
