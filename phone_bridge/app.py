@@ -187,7 +187,7 @@ def create_app(
     }
 
     @app.post(
-        "/v1/sites/{site}/phones/{device}/rss",
+        "/v1/sites/{site}/phones/{device:path}/rss",
         status_code=202,
         response_model=None,
         responses={**accepted_doc, **_error_doc(400, 401, 403, 404, 413, 415, 422, 429)},
@@ -198,7 +198,7 @@ def create_app(
         return await bridge.phone(request, site, device)
 
     @app.post(
-        "/v1/sites/{site}/gateways/{antenna}/rss",
+        "/v1/sites/{site}/gateways/{antenna:path}/rss",
         status_code=202,
         response_model=None,
         responses={**accepted_doc, **_error_doc(400, 401, 403, 404, 413, 415, 422, 429)},

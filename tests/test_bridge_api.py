@@ -268,6 +268,17 @@ CASES = [
         path="/v1/sites/lab/phones/p*1/rss",
     ),
     Case(
+        "a device id with a slash (sent as %2F) is a bad id, not a missing route",
+        {"samples": []},
+        422,
+        err(
+            "path.device",
+            "device: expected a key-expression chunk of letters, digits and '_.:-' (no '/', "
+            "'*', '?', '#', '$', not starting with '.', ':', '-' or '@'), got 'p/1'",
+        ),
+        path="/v1/sites/lab/phones/p%2F1/rss",
+    ),
+    Case(
         "gateway readings",
         {
             "readings": [

@@ -60,11 +60,11 @@ def test_bridge_routes_are_listed_in_protocol_md() -> None:
     app = _app()
     docs_routes = {"/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc"}
     routes = {
-        (method, route.path)
+        (method, route.path_format)
         for route in app.routes
         if isinstance(route, APIRoute)
         for method in route.methods or ()
-        if route.path not in docs_routes
+        if route.path_format not in docs_routes
     }
     assert ("HEAD", "/v1/health") in routes
     for method, path in sorted(routes):
