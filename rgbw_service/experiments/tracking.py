@@ -30,6 +30,7 @@ import json
 import math
 import sys
 import tempfile
+from collections.abc import Sequence
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -201,12 +202,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                         agg.setdefault(f"{m}.{k}", []).append(s[k] * s["anchors"])
                         agg.setdefault(f"{m}.{k}.anchors", []).append(s["anchors"])
                 agg.setdefault(f"{m}.anchors", []).append(s["anchors"])
-                curve = accuracy_curve(run.anchors[m], run)
-                acc = curves[m].setdefault(n, [[0.0, 0.0] for _ in curve])
-                for i, (_, _, a, cnt) in enumerate(curve):
-                    if cnt:
-                        acc[i][0] += a * cnt
-                        acc[i][1] += cnt
+                _pool(curves.setdefault(m, {}), n, accuracy_curve(run.anchors[m], run))
             if args.perfect_association:
                 pa = perfect_association(
                     Recording(rec_dir),
@@ -216,13 +212,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                     cache_dir=workdir / "detections",
                 )
                 res["perfect_association"] = pa
-                acc = curves.setdefault(PERFECT, {}).setdefault(
-                    n, [[0.0, 0.0] for _ in pa["curve"]]
-                )
-                for i, (_, _, a, cnt) in enumerate(pa["curve"]):
-                    if cnt:
-                        acc[i][0] += a * cnt
-                        acc[i][1] += cnt
+                _pool(curves.setdefault(PERFECT, {}), n, pa["curve"])
                 agg.setdefault("pa.acc10", []).append(pa["accuracy_after_10s"] * pa["anchors"])
                 agg.setdefault("pa.anchors", []).append(pa["anchors"])
             res["mot"] = mot_scores((tf, r["temporal"]) for tf, r in run.frames)
@@ -297,6 +287,18 @@ def _print(out: dict[str, Any]) -> None:
                 else ""
             )
         )
+
+
+def _pool(
+    by_n: dict[int, list[list[float]]], n: int, curve: Sequence[tuple[float, float, float, int]]
+) -> None:
+    """Add one run's accuracy curve (:func:`accuracy_curve`'s rows) to the pooled sums of
+    ``n`` people: per bin [Σ accuracy × pairs, Σ pairs]."""
+    acc = by_n.setdefault(n, [[0.0, 0.0] for _ in curve])
+    for i, (_, _, a, cnt) in enumerate(curve):
+        if cnt:
+            acc[i][0] += a * cnt
+            acc[i][1] += cnt
 
 
 def _plot(out: dict[str, Any], path: Path) -> None:

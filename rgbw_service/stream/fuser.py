@@ -149,23 +149,23 @@ class Fuser:
         self._now = arrival_ms
         out: list[FrameBundle] = []
         if isinstance(msg, RssSample):
-            if self._plausible(msg.t, arrival_ms):  # a phone's wrong clock is not a delay
+            timeline = self._timeline(arrival_ms)  # once per sample: both uses below
+            if self._plausible(msg.t, timeline):  # a phone's wrong clock is not a delay
                 self._note_delay(arrival_ms - msg.t)
-            self._push_rss(msg, arrival_ms)
+            self._push_rss(msg, arrival_ms, timeline)
         elif self.camera is None or msg.camera == self.camera:
             out = self._push_frame(msg, arrival_ms)
         else:
             self.counters["other_camera_frames"] += 1
         return out + self.poll(arrival_ms)
 
-    def _push_rss(self, s: RssSample, arrival_ms: int) -> None:
+    def _push_rss(self, s: RssSample, arrival_ms: int, timeline: tuple[int, int] | None) -> None:
         # One key per reading (the time last: see .recent on why keys of one name never collide)
         new = {a: v for a, v in s.rss.items() if not self._duplicate("rss", s.device, a, s.t)}
         floor = self._floor(arrival_ms)
         if new and floor is not None and s.t <= floor:
             self.counters["expired_rss"] += 1
             return
-        timeline = self._timeline(arrival_ms)
         if new and timeline is not None and s.t > timeline[1] + self.skew_ms:
             self.counters["future_rss"] += 1
             return
@@ -192,12 +192,12 @@ class Fuser:
         self._seq += 1
         bisect.insort(self._rss, (s.t, self._seq, s), key=lambda e: (e[0], e[1]))
 
-    def _plausible(self, t: int, arrival_ms: int) -> bool:
-        """Whether a sample at ``t`` is within the clock range the camera's timeline allows
-        (``skew_ms`` ahead, ``window_ms + skew_ms`` behind): only those delays feed the
-        adaptive wait, so one phone whose clock is minutes slow does not make every frame
-        wait the whole ``wait_ms`` (its samples are dropped and counted as expired)."""
-        timeline = self._timeline(arrival_ms)
+    def _plausible(self, t: int, timeline: tuple[int, int] | None) -> bool:
+        """Whether a sample at ``t`` is within the clock range the camera's ``timeline``
+        (:meth:`_timeline`) allows (``skew_ms`` ahead, ``window_ms + skew_ms`` behind): only
+        those delays feed the adaptive wait, so one phone whose clock is minutes slow does not
+        make every frame wait the whole ``wait_ms`` (its samples are dropped and counted as
+        expired)."""
         if timeline is None:
             return True
         lo, hi = timeline
