@@ -3,7 +3,8 @@
 ``main(config)`` in the shape of zenoh-python's examples: everything lives inside
 ``with open_session(conf) as session:`` (``zenoh.open``, with a session that cannot open
 reported as a :class:`~rgbw_service.transport.TransportError`) and is closed on the way out
-(Ctrl-C or SIGTERM stop uvicorn, which returns here). While the session reaches no router or
+(Ctrl-C or SIGTERM stop uvicorn, which returns here, and the bridge exits 0 like the other
+daemons, see :func:`run_until_stopped`). While the session reaches no router or
 peer (:func:`zenoh_linked`), batches are answered 503 rather than 202 for samples nobody gets.
 """
 
@@ -11,7 +12,9 @@ from __future__ import annotations
 
 import logging
 import re
+import signal
 import socket
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +52,26 @@ def zenoh_linked(session: zenoh.Session) -> Callable[[], bool]:
         return bool(session.info.routers_zid() or session.info.peers_zid())
 
     return linked
+
+
+def run_until_stopped(server: uvicorn.Server) -> None:
+    """Run ``server`` until SIGINT or SIGTERM, then return, so that the ``with`` blocks around
+    it close the presence and the Zenoh session.
+
+    uvicorn (≥ 0.29) re-raises a caught signal once it has shut down, against the handler that
+    was there before it. With Python's defaults that killed the bridge by SIGTERM (exit 143,
+    leaving the session unclosed) or raised KeyboardInterrupt (exit 130). The handlers put here
+    only ask the server to stop, so the re-raise is a no-op and a signal that comes before
+    uvicorn has installed its own still stops it.
+    """
+    if threading.current_thread() is threading.main_thread():
+
+        def stop(_sig: int, _frame: object) -> None:
+            server.should_exit = True
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, stop)
+    server.run()
 
 
 @dataclass(frozen=True)
@@ -113,5 +136,5 @@ def serve(
                 options.host,
                 options.port,
             )
-            uvicorn.Server(config).run()
+            run_until_stopped(uvicorn.Server(config))
     return 0
