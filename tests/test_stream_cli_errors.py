@@ -296,6 +296,34 @@ def test_replay_refuses_bad_values_before_a_session(
     assert f"rgbw replay: error: {message}" in capsys.readouterr().err
 
 
+def test_replay_waits_for_a_subscriber_that_comes_late(tmp_path: Path) -> None:
+    """Deterministic where the mesh test below is statistical: the only subscriber is declared
+    0.8 s after the replay started. Unwaited, an ``--speed inf`` replay of 10 frames is over
+    long before that and the subscriber gets nothing; with the start-up wait it gets all."""
+    rec = write_scene(tmp_path / "rec", frames=10)
+    n = sum(1 for _ in rec.iter_raw())
+    port = free_port()
+    got: list[int] = []
+    with zenoh.open(build_config(loopback_settings(listen=port))) as listener:
+        args = build_parser().parse_args(
+            ["replay", str(tmp_path / "rec"), "--speed", "inf", "--wait-subscribers", "10",
+             "--connect", f"tcp/127.0.0.1:{port}", *_loopback()]
+        )  # fmt: skip
+        th = threading.Thread(target=args.func, args=(args,))
+        started = time.monotonic()
+        th.start()
+        time.sleep(0.8)
+        sub = listener.declare_subscriber("rgbw/lab/**", lambda s: got.append(1))
+        th.join(timeout=20)
+        assert not th.is_alive()
+        deadline = time.monotonic() + 2
+        while len(got) < n and time.monotonic() < deadline:
+            time.sleep(0.01)
+        sub.undeclare()
+    assert time.monotonic() - started >= 0.8
+    assert len(got) == n
+
+
 def test_replay_reaches_every_subscriber_of_a_peer_mesh(tmp_path: Path) -> None:
     """A daemon-like peer listens; recorder-like peers connect to it; the replay connects to the
     daemon and learns of the others by gossip. Without the start-up wait about half of such
