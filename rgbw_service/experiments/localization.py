@@ -82,13 +82,46 @@ HALF_M = 0.5
 
 
 def add_common(p: argparse.ArgumentParser, *, people: int = 12) -> None:
-    p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
-    p.add_argument("--people", type=int, default=people, help="people in each crowd session")
-    p.add_argument("--seconds", type=float, default=20.0, help="length of each crowd session")
-    p.add_argument("--seeds", type=int, nargs="+", default=[31, 32, 33], help="crowd seeds")
-    p.add_argument("--stride", type=int, default=5, help="score every k-th frame")
-    p.add_argument("--calibration-seconds", type=float, default=300.0)
-    p.add_argument("--calibration-seed", type=int, default=2)
+    p.add_argument(
+        "--preset",
+        choices=("indoor", "outdoor"),
+        default="indoor",
+        help="simulator preset (default: %(default)s)",
+    )
+    p.add_argument(
+        "--people",
+        type=int,
+        default=people,
+        help="people in each crowd session (default: %(default)s)",
+    )
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=20.0,
+        help="length of each crowd session, s (default: %(default)g)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[31, 32, 33],
+        help="crowd seeds (default: 31 32 33)",
+    )
+    p.add_argument(
+        "--stride", type=int, default=5, help="score every k-th frame (default: %(default)s)"
+    )
+    p.add_argument(
+        "--calibration-seconds",
+        type=float,
+        default=300.0,
+        help="length of the calibration walk the model is fitted on, s (default: %(default)g)",
+    )
+    p.add_argument(
+        "--calibration-seed",
+        type=int,
+        default=2,
+        help="seed of the calibration walk, not one of --seeds (default: %(default)s)",
+    )
     p.add_argument("--workdir", type=Path, default=None, help="cache of recordings and model")
     p.add_argument("--json", action="store_true", help="print the numbers as JSON")
 
@@ -380,7 +413,13 @@ def _cfg(args: argparse.Namespace) -> dict[str, Any]:
 
 def _add_table2(p: argparse.ArgumentParser) -> None:
     add_common(p)
-    p.add_argument("--fractions", type=float, nargs="+", default=[1.0, 0.8, 0.6, 0.4, 0.2, 0.0])
+    p.add_argument(
+        "--fractions",
+        type=float,
+        nargs="+",
+        default=[1.0, 0.8, 0.6, 0.4, 0.2, 0.0],
+        help="shares of the people who carry a phone, one column each (default: 1 0.8 … 0)",
+    )
     p.add_argument(
         "--methods",
         nargs="+",
@@ -392,7 +431,13 @@ def _add_table2(p: argparse.ArgumentParser) -> None:
 
 def _add_fig7(p: argparse.ArgumentParser) -> None:
     add_common(p)
-    p.add_argument("--counts", type=int, nargs="+", default=[2, 4, 6, 8, 10, 12])
+    p.add_argument(
+        "--counts",
+        type=int,
+        nargs="+",
+        default=[2, 4, 6, 8, 10, 12],
+        help="crowd sizes, one column each (default: 2 4 6 8 10 12)",
+    )
     p.add_argument("--plot", type=Path, default=None, help="draw the figure to this file")
 
 

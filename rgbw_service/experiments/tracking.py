@@ -62,9 +62,9 @@ PAPER_TABLE3 = {2: (61.7, 64.0), 4: (52.0, 57.2), 6: (45.6, 53.4), 8: (36.1, 45.
 """Paper Table 3: people → (greedy %, "our model" %)."""
 
 TUNING_SEEDS = frozenset(range(1, 10)) | frozenset(range(500, 504))
+"""Seeds used for tuning: 1–9 (the tracklet model), 500–503 (with real localizers, issue #5)."""
 PERFECT = "perfect_association"
 """The key of the perfect-association diagnostic in ``curve`` (a ceiling, not a method)."""
-"""Seeds used for tuning: 1–9 (the tracklet model), 500–503 (with real localizers, issue #5)."""
 
 
 def _calibration(preset: str, seed: int, seconds: float) -> dict[str, Any]:
@@ -324,16 +324,40 @@ def _plot(out: dict[str, Any], path: Path) -> None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--people", type=int, nargs="+", default=[2, 4, 6, 8, 10, 12])
-    p.add_argument("--seeds", type=int, nargs="+", default=[1000, 1001])
-    p.add_argument("--seconds", type=float, default=40.0, help="scene length, s")
-    p.add_argument("--preset", choices=("indoor", "outdoor"), default="indoor")
+    p.add_argument(
+        "--people",
+        type=int,
+        nargs="+",
+        default=[2, 4, 6, 8, 10, 12],
+        help="crowd sizes, one row each (default: 2 4 6 8 10 12)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[1000, 1001],
+        help="scene seeds, one scene per seed and crowd size (default: 1000 1001; the tuning "
+        "seeds 1-9 and 500-503 need --allow-tuning-seeds)",
+    )
+    p.add_argument("--seconds", type=float, default=40.0, help="scene length, s (default 40)")
+    p.add_argument(
+        "--preset",
+        choices=("indoor", "outdoor"),
+        default="indoor",
+        help="simulator preset (default: indoor)",
+    )
     p.add_argument(
         "--detector",
         default="cascade",
         help=f"localizer name, {NOISY_TRUTH} or {NOISY_TRUTH}:SD:MISS (truth + N(0, SD²), misses)",
     )
-    p.add_argument("--calib-offset", type=int, default=50_000, help="calibration seed offset")
+    p.add_argument(
+        "--calib-offset",
+        type=int,
+        default=50_000,
+        help="each scene seed S gets its own radio model, fitted on the calibration walk of seed "
+        "S + this offset (default 50000); the other experiments take one --calibration-seed",
+    )
     p.add_argument(
         "--calib-seconds",
         "--calibration-seconds",
@@ -344,7 +368,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "for the other experiments)",
     )
     p.add_argument("--workdir", type=Path, default=None, help="keep recordings here")
-    p.add_argument("--allow-tuning-seeds", action="store_true")
+    p.add_argument(
+        "--allow-tuning-seeds",
+        action="store_true",
+        help="accept the seeds the parameters were tuned on (their scores are not held-out)",
+    )
     p.add_argument(
         "--perfect-association",
         action="store_true",
