@@ -72,14 +72,14 @@ def test_a_blind_camera_given_by_flags_stops_before_the_antennas() -> None:
     asked, ask = _asker(["h", "0,0,8,8", "", "A1:0,0"])
     flags = ["--camera-at", "0,0", "--camera-height", "3", "--camera-tilt", "35"]
     flags += ["--camera-hfov", "90", "--camera-yaw", "225", "--mask", "160x120"]
-    with pytest.raises(InputError, match=r"sees none of the ground area.*pass --force"):
+    with pytest.raises(InputError, match=r"sees none of the ground.*pass --allow-blind-camera"):
         site_cli.spec_from_args(_ns(*flags), interactive=True, ask=ask)
     assert not any(q.startswith("antennas") for q in asked)
 
 
-def test_a_blind_camera_with_force_is_not_asked_again() -> None:
+def test_a_blind_camera_allowed_is_not_asked_again() -> None:
     asked, ask = _asker(["h", "0,0,8,8", "", "", "", "", "", "225", "", ""])
-    spec = site_cli.spec_from_args(_ns("--force"), interactive=True, ask=ask)
+    spec = site_cli.spec_from_args(_ns("--allow-blind-camera"), interactive=True, ask=ask)
     assert spec.camera.yaw_deg == 225.0 and len(asked) == 3 + CAMERA_QUESTIONS + 1
 
 

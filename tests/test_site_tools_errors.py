@@ -138,14 +138,17 @@ def test_init_out_in_a_missing_directory(
     assert "is a directory" in _err(capsys)
 
 
-def test_init_refuses_a_blind_camera_unless_forced(
+def test_init_refuses_a_blind_camera_unless_allowed(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "s.json"
     argv = [*INIT, "--camera-tilt", "-30", "--out", str(out)]
     assert main(argv) == 2
     assert "sees none of the ground area" in _err(capsys) and not out.exists()
-    assert main([*argv, "--force"]) == 0
+    # --force only overwrites: it no longer also accepts a blind camera
+    assert main([*argv, "--force"]) == 2
+    assert "pass --allow-blind-camera" in _err(capsys) and not out.exists()
+    assert main([*argv, "--allow-blind-camera"]) == 0
     assert "warning: camera cam0 sees none of the ground" in _err(capsys)
     assert load_site(out).site == "x"
 

@@ -46,7 +46,7 @@ def _write(out: Path, text: str, flag: str = "--out") -> None:
 # -- commands ---------------------------------------------------------------------------------
 def run_init(ns: argparse.Namespace) -> int:
     out = check_out(ns.out, force=ns.force)  # before any question is asked
-    # refuses a blind camera unless --force, as soon as the camera is known
+    # refuses a blind camera unless --allow-blind-camera, as soon as the camera is known
     site = starter_site(spec_from_args(ns, interactive=sys.stdin.isatty()))
     blind = blind_camera(site)
     if blind is not None:
@@ -162,10 +162,11 @@ def register(subparsers: Any) -> None:
         default="site.json",
         help="file to write (default site.json; -o and --output as for the other commands)",
     )
+    i.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     i.add_argument(
-        "--force",
+        "--allow-blind-camera",
         action="store_true",
-        help="overwrite --out if it exists; write a camera that sees none of the ground",
+        help="write the site even if its camera sees none of the ground area (with a warning)",
     )
     i.set_defaults(func=run_init)
 

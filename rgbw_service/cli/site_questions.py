@@ -100,9 +100,9 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
 
     Every value is checked when it is given or answered; InputError names its flag. An
     answered step that does not grid the area is asked again at once. A camera that sees
-    none of the ground is refused unless ``--force`` as soon as it is known, before the
-    antennas; on a terminal its questions (those without a flag) are asked again, with the
-    last answers as defaults.
+    none of the ground is refused unless ``--allow-blind-camera``, as soon as it is known,
+    before the antennas; on a terminal its questions (those without a flag) are asked again,
+    with the last answers as defaults.
     """
 
     def value(
@@ -170,10 +170,10 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
             width=mask[0], height_px=mask[1],
         )  # fmt: skip
         blind = blind_camera(starter_site(SiteSpec(site=site, area=area, step=step, camera=camera)))
-        if blind is None or ns.force:  # run_init warns about a blind camera written with --force
+        if blind is None or ns.allow_blind_camera:  # run_init warns about a blind camera kept
             break
         if not interactive or all(getattr(ns, name) is not None for name in CAMERA_FLAGS):
-            raise InputError(f"{blind}; pass --force to write the site anyway")
+            raise InputError(f"{blind}; pass --allow-blind-camera to write the site anyway")
         print(f"  {blind}; asking the camera's questions again", file=sys.stderr)
     # --rss0 and --beta are checked even without antennas: a bad value is never dropped silently
     rss0 = parse_rss0(ns.rss0) if ns.rss0 is not None else AntennaSpec.rss0
