@@ -70,7 +70,7 @@ def test_bad_flags_are_refused_before_any_work(
 ) -> None:
     assert main(["bench", *argv]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"rgbw bench: error: {flag}:") and "Traceback" not in err
+    assert err.startswith(f"rgbw bench {argv[0]}: error: {flag}:") and "Traceback" not in err
 
 
 def test_serve_refuses_a_workdir_that_is_a_file(
@@ -79,7 +79,7 @@ def test_serve_refuses_a_workdir_that_is_a_file(
     f = tmp_path / "file"
     f.write_text("x")
     assert main(["bench", "serve", "--workdir", str(f)]) == 2
-    assert capsys.readouterr().err.startswith("rgbw bench: error: --workdir:")
+    assert capsys.readouterr().err.startswith("rgbw bench serve: error: --workdir:")
 
 
 def test_a_daemon_that_exits_is_reported_not_waited_for() -> None:

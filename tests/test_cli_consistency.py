@@ -60,6 +60,22 @@ def test_every_command_takes_verbose_after_it() -> None:
         assert "-v" in leaf._option_string_actions, leaf.prog
 
 
+@pytest.mark.parametrize(
+    ("argv", "prefix"),
+    [
+        (["site", "init", "--site", "x", "--area", "0,0,8,8", "--step", "0"], "rgbw site init"),
+        (["bench", "track", "--frames", "-1"], "rgbw bench track"),
+        (["eval", "/nonexistent-recording", "--method", "cascade"], "rgbw eval"),
+    ],
+)
+def test_an_error_names_the_whole_command(
+    argv: list[str], prefix: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A grouped command's error said only its group (``rgbw site: error:``)."""
+    assert main(argv) == 2
+    assert capsys.readouterr().err.startswith(f"{prefix}: error: ")
+
+
 def test_eval_runs_with_verbose_after_the_command(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -199,7 +199,7 @@ def test_bench_arguments(
         assert json.loads(capsys.readouterr().out)["frames"] == int(argv[2])
     else:
         assert code == 2
-        assert capsys.readouterr().err.startswith(f"rgbw bench: error: {flag}:")
+        assert capsys.readouterr().err.startswith(f"rgbw bench {argv[0]}: error: {flag}:")
 
 
 def test_rings_help_says_what_is_timed(capsys: pytest.CaptureFixture[str]) -> None:

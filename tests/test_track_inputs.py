@@ -242,7 +242,7 @@ def test_experiments_refuse_bad_arguments_before_simulating(
     code = main(["experiment", *argv, "--workdir", str(tmp_path / "w")])
     err = capsys.readouterr().err
     assert code == 2
-    assert err.startswith("rgbw experiment: error: ") and message in err
+    assert err.startswith(f"rgbw experiment {argv[0]}: error: ") and message in err
     assert "Traceback" not in err
     assert not (tmp_path / "w").exists()
 

@@ -53,12 +53,14 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_verbose_after(parser: argparse.ArgumentParser) -> None:
     """``-v`` also after the command (``rgbw eval REC -v`` as ``rgbw -v eval REC``): added to
     every command's own parser (the innermost: ``rgbw site init``, ``rgbw bench rings``). Its
-    count is kept apart (``verbose_after``) and added to the count before the command."""
+    count is kept apart (``verbose_after``) and added to the count before the command. Each
+    innermost parser also records its name (``command_prog``), which prefixes its errors."""
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             for child in dict.fromkeys(action.choices.values()):  # aliases share a parser
                 _add_verbose_after(child)
             return
+    parser.set_defaults(command_prog=parser.prog)
     if "-v" not in parser._option_string_actions:
         parser.add_argument(
             "-v",
@@ -85,31 +87,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    prog = getattr(args, "command_prog", f"rgbw {args.command}")  # e.g. "rgbw site init"
     try:
         code: int = args.func(args)
     except RgbwError as exc:
-        print(f"rgbw {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         # Last resort for the user's environment (a file that vanished, a full disk, no
         # permission): commands check what they can before the work; -vv shows the traceback.
         logging.getLogger(__name__).debug("OSError", exc_info=True)
         where = f"{exc.filename}: " if exc.filename is not None else ""
-        print(f"rgbw {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"{prog}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return _interrupted(args.command)
+        return _interrupted(prog)
     except SystemError as exc:
         # Ctrl-C while compiled code (Numba) calls back into Python reaches us as a SystemError
         # whose cause is the KeyboardInterrupt
         if not _from_interrupt(exc):
             raise
-        return _interrupted(args.command)
+        return _interrupted(prog)
     return code
 
 
-def _interrupted(command: str) -> int:
-    print(f"rgbw {command}: interrupted", file=sys.stderr)
+def _interrupted(prog: str) -> int:
+    print(f"{prog}: interrupted", file=sys.stderr)
     return 130
 
 
