@@ -71,10 +71,24 @@ def check_args(args: argparse.Namespace) -> None:
         raise InputError(f"--output {args.output}: not a directory (the pictures go there)")
 
 
+def plotting_available() -> bool:
+    """Whether matplotlib (the ``plot`` extra) is installed: the demo's pictures need it."""
+    import importlib.util
+
+    return importlib.util.find_spec("matplotlib") is not None
+
+
 def run(args: argparse.Namespace) -> int:
     from rgbw_service.demo.live import run_demo
 
     check_args(args)
+    pictures = plotting_available()
+    if not pictures:  # said before the work, not found after it
+        print(
+            "rgbw demo: warning: matplotlib is not installed (pip install 'rgbw[plot]'): the "
+            f"figures are printed, no pictures are written to {args.output}",
+            file=sys.stderr,
+        )
     # with --json, stdout carries the JSON alone: the demo's steps and live view go to stderr
     console = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
     with tempfile.TemporaryDirectory(prefix="rgbw-demo-") as tmp, console:
@@ -85,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             method=args.method,
             out=args.output,
+            pictures=pictures,
         )
     if args.json:
         print(jsonout.dumps(res))

@@ -66,8 +66,10 @@ def run_demo(
     calib_seed: int = 1007,
     method: str = "cascade",
     out: Path | None = None,
+    pictures: bool = True,
 ) -> dict[str, Any]:
-    """Run the live demo; returns the final figures (also printed by the CLI)."""
+    """Run the live demo; returns the final figures (also printed by the CLI). ``pictures``:
+    draw them into ``out`` (needs matplotlib, the ``plot`` extra)."""
     from rgbw_service.cli.progress import Progress
     from rgbw_service.radio.model import fit_model
     from rgbw_service.radio.samples import labelled_samples
@@ -140,7 +142,7 @@ def run_demo(
             view.show(_lines(score, service, seconds), force=True)
         undeclare(sub)
         publisher.close()
-    return _finish(rec, method, model_path, score, service, last, out)
+    return _finish(rec, method, model_path, score, service, last, out, draw=pictures)
 
 
 def _lines(score: LiveScore, service: Service, seconds: float) -> list[str]:
@@ -166,6 +168,7 @@ def _finish(
     service: Service,
     last: dict[str, Any],
     out: Path,
+    draw: bool = True,
 ) -> dict[str, Any]:
     from rgbw_service.evaluation.runner import evaluate
     from rgbw_service.methods import registry
@@ -176,10 +179,11 @@ def _finish(
     engine = build_engine(rec.site, method=method, model=model_path)
     offline = evaluate(rec, EngineLocalizer(engine), method=f"{method}+temporal").as_dict()
     raw = evaluate(rec, registry.build(method, rec.site, model_path), method=method).as_dict()
-    out.mkdir(parents=True, exist_ok=True)
     pictures: list[str] = []
+    if draw:
+        out.mkdir(parents=True, exist_ok=True)
     frame = last.get("frame")
-    if frame is not None:
+    if draw and frame is not None:
         tf = next((f for f in rec.truth_frames() if f.t == frame.t), None)
         engine_w = getattr(service.engine, "w", None)
         fw = getattr(engine_w, "last", None)
@@ -197,7 +201,8 @@ def _finish(
                 )
             )
         )
-    pictures += _truth_and_foreground(rec, out)
+    if draw:
+        pictures += _truth_and_foreground(rec, out)
     with score.lock:
         t = score.tally
         lat = list(score.latency_ms)
