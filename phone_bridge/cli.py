@@ -13,6 +13,7 @@ from pydantic import ValidationError
 
 from phone_bridge.settings import BridgeSettings
 from phone_bridge.tokens import TokenStore, add_token, read_token_file, remove_token
+from rgbw_service.cli.main import broken_pipe
 from rgbw_service.errors import InputError, RgbwError, format_validation_error
 from rgbw_service.site import load_site
 from rgbw_service.transport import add_zenoh_arguments, settings_from_args
@@ -150,9 +151,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         code: int = ns.func(ns)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
     except RgbwError as exc:
         print(f"phone-bridge {ns.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return broken_pipe()
     except KeyboardInterrupt:
         return 130
     return code

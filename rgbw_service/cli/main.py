@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
@@ -90,9 +91,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     prog = getattr(args, "command_prog", f"rgbw {args.command}")  # e.g. "rgbw site init"
     try:
         code: int = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
     except RgbwError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return broken_pipe()
     except OSError as exc:
         # Last resort for the user's environment (a file that vanished, a full disk, no
         # permission): commands check what they can before the work; -vv shows the traceback.
@@ -109,6 +113,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         return _interrupted(prog)
     return code
+
+
+def broken_pipe() -> int:
+    """The reader of stdout went away (``rgbw eval … --json | head``): end quietly, as a
+    command killed by SIGPIPE would (exit 141), not with an error. stdout is pointed at
+    /dev/null first, so that flushing it at exit raises nothing more."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
 
 
 def _interrupted(prog: str) -> int:
