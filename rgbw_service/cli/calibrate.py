@@ -10,6 +10,7 @@ import argparse
 import sys
 import time
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +65,13 @@ def check_args(args: argparse.Namespace) -> None:
     check_out(args.output, force=args.force, flag="--output", what="a model file")
 
 
+def print_left_out(left_out: Mapping[str, int]) -> None:
+    """The readings left out, by reason, on stderr: ``left out: REASON: N`` (docs/recording.md;
+    ``rgbw eval`` prints its own the same way)."""
+    for k, v in sorted(left_out.items()):
+        print(f"left out: {k}: {v}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     check_args(args)
     rec = Recording(args.recording)
@@ -97,6 +105,5 @@ def run(args: argparse.Namespace) -> int:
             f"  {a}: a={model.a_[j]:.4g} b={model.b_[j]:.4g} "
             f"noise share={model.info_['noise_share'][j]:.2f}"
         )
-    for k, v in sorted(counters.items()):
-        print(f"  left out: {k}: {v}")
+    print_left_out(counters)
     return 0

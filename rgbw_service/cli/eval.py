@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rgbw_service import jsonout
+from rgbw_service.cli.calibrate import print_left_out
 from rgbw_service.cli.progress import Progress
 from rgbw_service.errors import InputError, RecordingError
 from rgbw_service.evaluation.breakdown import Breakdown
@@ -135,20 +135,15 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def _scan(rec: Recording) -> RecordingScan:
-    """Frames and left-out readings of the recording; one without frames is refused."""
-    scan = scan_recording(rec)
+    """Frames and left-out readings of the recording, its truth checked against the frames
+    (both tasks need it); one without frames is refused."""
+    scan = scan_recording(rec, truth=True)
     if scan.frames == 0:
         raise RecordingError(
             f"{rec.directory}: the recording has no frames of camera "
             f"{rec.site.camera(None).id!r} to score"
         )
     return scan
-
-
-def _print_left_out(left_out: Mapping[str, int]) -> None:
-    """The readings left out, on stderr (as ``rgbw calibrate`` lists them)."""
-    for k, v in sorted(left_out.items()):
-        print(f"left out: {k}: {v}", file=sys.stderr)
 
 
 def _warn_without_rss(rec: Recording, args: argparse.Namespace, scan: RecordingScan) -> None:
@@ -218,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
                     print("  " + ", ".join(f"{kk}={_fmt(vv)}" for kk, vv in row.items()))
             else:
                 print(f"{k}: {_fmt(v)}")
-        _print_left_out(left_out)
+        print_left_out(left_out)
     return 0
 
 
@@ -243,5 +238,5 @@ def _run_identity(rec: Recording, args: argparse.Namespace, scan: RecordingScan)
     else:
         for k, v in out.items():
             print(f"{k}: {_fmt(v)}")
-        _print_left_out(left_out)
+        print_left_out(left_out)
     return 0

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from rgbw_service.evaluation.localization import PAPER_THRESHOLD_M, match_frame
+from rgbw_service.evaluation.localization import PAPER_THRESHOLD_M, as_points, match_frame
 from rgbw_service.site.camera import camera_center, person_rects
 from rgbw_service.site.model import Site
 
@@ -90,9 +90,10 @@ class Breakdown:
         self._vis: dict[int, _Bin] = {}
 
     def add(self, detections: np.ndarray, people: np.ndarray) -> None:
-        """One frame: detections (k, 2) and the people in view (n, 2), metres."""
-        people = np.asarray(people, dtype=float).reshape(-1, 2)
-        det = np.asarray(detections, dtype=float).reshape(-1, 2)
+        """One frame: detections (k, 2) and the people in view (n, 2), metres (InputError
+        naming the argument for another shape or a non-finite coordinate)."""
+        people = as_points(people, "people")
+        det = as_points(detections, "detections")
         if len(people) == 0:
             return
         m = match_frame(det, people, self.threshold)

@@ -43,7 +43,9 @@ class FrameMatch:
     pairs: np.ndarray
 
 
-def _as_points(a: np.ndarray, name: str) -> np.ndarray:
+def as_points(a: np.ndarray, name: str) -> np.ndarray:
+    """``a`` as ground points (n, 2), metres; InputError naming ``name`` for another shape
+    (it is never reshaped) or a non-finite coordinate. An empty array is (0, 2)."""
     arr = np.asarray(a, dtype=float)
     if arr.size == 0:
         return np.zeros((0, 2))
@@ -60,8 +62,8 @@ def match_frame(
     """Match detections (k, 2) to truth (n, 2) one-to-one; see the module docstring."""
     if not threshold > 0:
         raise InputError(f"threshold: expected a positive distance in metres, got {threshold}")
-    det = _as_points(detections, "detections")
-    tru = _as_points(truth, "truth")
+    det = as_points(detections, "detections")
+    tru = as_points(truth, "truth")
     if len(det) == 0 or len(tru) == 0:
         return FrameMatch(0, len(det), len(tru), np.zeros(0), np.zeros((0, 2), dtype=np.int64))
     d = np.linalg.norm(det[:, None, :] - tru[None, :, :], axis=2)

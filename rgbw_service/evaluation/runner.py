@@ -14,6 +14,7 @@ from rgbw_service.evaluation.localization import (
     MODA_THRESHOLD_M,
     PAPER_THRESHOLD_M,
     LocalizationTally,
+    as_points,
 )
 from rgbw_service.methods.base import Localizer
 from rgbw_service.radio.samples import clean_sample
@@ -78,7 +79,9 @@ class RecordingScan:
     samples: int = 0  # RSS samples, of any device
 
 
-def scan_recording(recording: Recording, *, camera: str | None = None) -> RecordingScan:
+def scan_recording(
+    recording: Recording, *, camera: str | None = None, truth: bool = False
+) -> RecordingScan:
     """Count the frames of one camera (the site's first by default), the RSS samples, and what
     is left out, by reason: the RSS readings the radio pipeline leaves out (unknown antenna,
     NaN, out of range: the keys ``rgbw calibrate`` prints,
@@ -86,11 +89,16 @@ def scan_recording(recording: Recording, *, camera: str | None = None) -> Record
     camera repeated at the same time (:func:`iter_frames` uses each once).
 
     A quick pass (no localization): it also stops at a malformed record (RecordingError)
-    before any long work.
+    before any long work. With ``truth``, it reads ``truth.csv`` along and stops (RecordingError
+    naming the line) where :func:`paired_truth` would stop only after scoring the frames before
+    it: a missing file, a malformed row, a row at a time without a frame of the camera (but
+    not when the camera has no frame at all: ``frames`` is 0 then, for the caller to refuse).
     """
     cam = recording.site.camera(camera).id
     antennas = recording.site.antenna_ids
     scan = RecordingScan(0, Counter[str]())
+    rows = recording.truth_frames() if truth else None
+    pending = None if rows is None else next(rows, None)
     messages = (m for _, _, m in recording.messages())
     for msg in _without_repeats(messages, cam, scan.left_out):
         if isinstance(msg, RssSample):
@@ -98,6 +106,12 @@ def scan_recording(recording: Recording, *, camera: str | None = None) -> Record
             clean_sample(msg, antennas, scan.left_out)
         elif isinstance(msg, FgFrame) and msg.camera == cam:
             scan.frames += 1
+            if pending is not None and pending.t < msg.t:
+                raise _unmatched_truth(recording, pending, cam)
+            if rows is not None and pending is not None and pending.t == msg.t:
+                pending = next(rows, None)
+    if pending is not None and scan.frames:  # rows after the last frame (none: the caller says)
+        raise _unmatched_truth(recording, pending, cam)
     return scan
 
 
@@ -151,14 +165,17 @@ def evaluate(
     moda_threshold: float = MODA_THRESHOLD_M,
     on_frame: Callable[[FrameBundle, np.ndarray, TruthFrame], None] | None = None,
 ) -> EvalResult:
-    """Feed every frame of the recording to ``localizer`` and score its detections."""
+    """Feed every frame of the recording to ``localizer`` and score its detections.
+
+    A localizer's output that is not an array of shape (k, 2) of finite metres raises
+    InputError naming the method and the frame (it is never reshaped)."""
     res = EvalResult(
         method=method,
         primary=LocalizationTally(threshold=threshold),
         moda=LocalizationTally(threshold=moda_threshold),
     )
     for fb, tf in paired_truth(iter_frames(recording, window_ms=window_ms), recording):
-        det = np.asarray(localizer.localize(fb), dtype=float).reshape(-1, 2)
+        det = as_points(localizer.localize(fb), f"{method}: localize (frame t={fb.t})")
         people = tf.people_xy()
         m = res.primary.add(det, people)
         res.moda.add(det, people)
