@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 import pytest
 from sklearn.base import clone
+from sklearn.exceptions import NotFittedError
+from sklearn.utils.validation import check_is_fitted
 
 from rgbw_service.errors import InputError, ModelError
 from rgbw_service.localize.baselines import asp, o_lasso, rgbw_asp
@@ -75,6 +77,16 @@ def test_radio_model_clones_like_an_estimator(fitted: tuple[Any, Any, RadioModel
     np.testing.assert_array_equal(
         back.noise_scores(X, temporal=True), model.noise_scores(X, temporal=True)
     )
+
+
+def test_check_is_fitted_tells_a_fitted_radio_model(fitted: tuple[Any, Any, RadioModel]) -> None:
+    """The dataclass declares the fitted attributes as empty placeholders, which made
+    sklearn's ``check_is_fitted`` take an unfitted model for a fitted one."""
+    with pytest.raises(NotFittedError):
+        check_is_fitted(RadioModel())
+    with pytest.raises(NotFittedError):
+        check_is_fitted(clone(fitted[2]))
+    check_is_fitted(fitted[2])
 
 
 def test_cascade_localizer_clones_like_an_estimator() -> None:

@@ -58,7 +58,10 @@ class RadioModel(BaseEstimator):  # type: ignore[misc]  # sklearn ships no type 
 
     The constructor only stores ``params``; ``get_params`` / ``set_params`` and
     ``sklearn.base.clone`` work as for a scikit-learn estimator. The fitted state (the
-    attributes ending in ``_``) is set by :meth:`fit` or :func:`load_model`.
+    attributes ending in ``_``) is set by :meth:`fit` or :func:`load_model`; before that those
+    attributes are empty placeholders (a dataclass declares them), so whether the model is
+    fitted is told by ``__sklearn_is_fitted__``, which ``sklearn.utils.validation.
+    check_is_fitted`` asks.
     """
 
     params: ModelParams = field(default_factory=ModelParams)
@@ -82,6 +85,9 @@ class RadioModel(BaseEstimator):  # type: ignore[misc]  # sklearn ships no type 
     info_: dict[str, Any] = field(default_factory=dict, init=False, repr=False)
 
     # -- identity -----------------------------------------------------------------------------
+    def __sklearn_is_fitted__(self) -> bool:
+        return self.site_id_ is not None
+
     def _fitted(self) -> None:
         if self.site_id_ is None:
             raise ModelError("RadioModel: not fitted (call fit or load_model first)")
