@@ -81,6 +81,8 @@ def test_table3_simulates_the_overridden_crowd(tmp_path: Path) -> None:
     [
         ("bogus", r"--detector: unknown method 'bogus'"),
         ("noisy-truth:0.1:3", r"--detector noisy-truth:0\.1:3: MISS: expected a miss share"),
+        # both bad values, one line each (only the first used to be said)
+        ("noisy-truth:-1:2", r"SD: expected a finite noise sd .* got -1\n.*MISS: .* got 2$"),
     ],
 )
 def test_table3_refuses_a_bad_detector_before_simulating(

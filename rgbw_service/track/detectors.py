@@ -62,14 +62,17 @@ def noisy_truth(detector: str, *, seed: int = 0) -> NoisyTruthDetector:
     if not values:
         return NoisyTruthDetector(seed=seed)
     sd, miss = values
+    problems = []  # one line per bad value
     if not (np.isfinite(sd) and sd >= 0):
-        raise InputError(
+        problems.append(
             f"--detector {detector}: SD: expected a finite noise sd ≥ 0 in metres, got {parts[0]}"
         )
     if not 0 <= miss <= 1:  # also refuses NaN
-        raise InputError(
+        problems.append(
             f"--detector {detector}: MISS: expected a miss share in [0, 1], got {parts[1]}"
         )
+    if problems:
+        raise InputError("\n".join(problems))
     return NoisyTruthDetector(sd=sd, miss=miss, seed=seed)
 
 
