@@ -150,3 +150,15 @@ def test_breakdown_refuses_points_of_another_shape() -> None:
         bd.add(np.zeros((0, 2)), np.array([[np.nan, 3.0]]))
     bd.add(np.zeros(0), np.array([[2.0, 3.0]]))  # no detections: an empty array is fine
     assert bd.as_dict()["by_range"][0]["people"] == 1
+
+
+def test_calibrate_names_the_recording_when_it_has_too_few_samples(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It used to say ``samples: expected at least 20 labelled samples``: an argument of the
+    library's fit, not the user's recording."""
+    rec = _recording(tmp_path / "short", frames=5)
+    assert main(["calibrate", str(rec), "-o", str(tmp_path / "m.rgbw")]) == 2
+    err = capsys.readouterr().err
+    assert f"rgbw calibrate: error: {rec}: expected a calibration walk with at least 20 RSS" in err
+    assert "got 5" in err and not (tmp_path / "m.rgbw").exists()

@@ -16,7 +16,7 @@ from typing import Any
 
 from rgbw_service.cli.paths import check_out
 from rgbw_service.errors import InputError
-from rgbw_service.radio.model import fit_model
+from rgbw_service.radio.model import MIN_SAMPLES, fit_model
 from rgbw_service.radio.params import ModelParams
 from rgbw_service.radio.samples import labelled_samples
 from rgbw_service.recording.reader import Recording
@@ -77,6 +77,13 @@ def run(args: argparse.Namespace) -> int:
     rec = Recording(args.recording)
     counters: Counter[str] = Counter()
     samples = labelled_samples(rec, counters=counters)
+    if len(samples) < MIN_SAMPLES:
+        print_left_out(counters)
+        raise InputError(
+            f"{args.recording}: expected a calibration walk with at least {MIN_SAMPLES} RSS "
+            f"samples of a phone whose carrier is in truth.csv, got {len(samples)} (rgbw "
+            "simulate --calibration makes one)"
+        )
     params = ModelParams(
         lags=args.lags, window_ms=args.window_ms, svc_grid=args.grid, seed=args.seed
     )

@@ -52,6 +52,10 @@ NoiseMode = Literal["none", "current", "temporal"]
 NOISE_MODES: tuple[NoiseMode, ...] = ("none", "current", "temporal")
 
 
+MIN_SAMPLES = 20
+"""The fewest labelled samples (RSS of the walker's phone with its true position) a fit takes."""
+
+
 @dataclass(eq=False)
 class RadioModel(BaseEstimator):  # type: ignore[misc]  # sklearn ships no type stubs
     """Per-antenna radio model of a site. Construct with parameters, then :meth:`fit`.
@@ -223,8 +227,10 @@ class RadioModel(BaseEstimator):  # type: ignore[misc]  # sklearn ships no type 
         ant = site.antenna_ids
         if samples.antennas != ant:
             raise InputError(f"samples.antennas: expected the site's {ant}, got {samples.antennas}")
-        if len(samples) < 20:
-            raise InputError(f"samples: expected at least 20 labelled samples, got {len(samples)}")
+        if len(samples) < MIN_SAMPLES:
+            raise InputError(
+                f"samples: expected at least {MIN_SAMPLES} labelled samples, got {len(samples)}"
+            )
         rng = np.random.default_rng(p.seed)
         self.site_id_, self.site_fingerprint_, self.antenna_ids_ = (
             site.site,
