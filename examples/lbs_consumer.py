@@ -6,7 +6,13 @@ It needs nothing from rgbw: `pip install eclipse-zenoh msgpack`, then
     python lbs_consumer.py --site lab --connect tcp/127.0.0.1:7447 [--seconds 10]
 
 It asks for the current state first (late joiner), then prints every occupancy update and
-every identity update as they arrive.
+every identity update as they arrive, one line each (flushed, so a pipe or a log file gets
+them at once), until --seconds have passed or Ctrl-C.
+
+Zenoh runs subscriber callbacks in its own threads, several at once: here they only hand the
+payload to a queue, and the main thread decodes and prints. Printing from the callbacks
+themselves would block Zenoh while stdout is slow, and two threads printing at once can
+garble the output.
 """
 
 from __future__ import annotations
@@ -14,11 +20,28 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import threading
+import queue
 import time
+from typing import Any
 
 import msgpack
 import zenoh
+
+
+def occupancy_line(occ: dict[str, Any]) -> str:
+    lag = occ["published"] - occ["t"]
+    people = ", ".join(
+        f"({p['x']:.1f}, {p['y']:.1f})" + (f" {p['device']}" if p["device"] else "")
+        for p in occ["people"]
+    )
+    return f"t={occ['t']} +{lag} ms: {len(occ['people'])} people {people}"
+
+
+def identity_line(m: dict[str, Any]) -> str:
+    return (
+        f"{m['device']}: ({m['x']:.2f}, {m['y']:.2f}) ±{m['error_m']:.1f} m, "
+        f"track {m['track']}, confidence {m['confidence']:.2f}"
+    )
 
 
 def main() -> None:
@@ -34,41 +57,44 @@ def main() -> None:
     if args.connect:
         conf.insert_json5("connect/endpoints", json.dumps(args.connect))
 
-    done = threading.Event()
     with zenoh.open(conf) as session:
         # 1. Late joiner: the last occupancy and every device's last position.
         for reply in session.get(f"rgbw/{args.site}/state/occupancy", timeout=2.0):
             if reply.ok is not None:
                 occ = msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
-                print(f"state: {len(occ['people'])} people at t={occ['t']}")
+                print(f"state: {len(occ['people'])} people at t={occ['t']}", flush=True)
+            elif reply.err is not None:  # before the first frame: "no occupancy published yet"
+                print(f"state: {reply.err.payload.to_bytes().decode(errors='replace')}", flush=True)
         for reply in session.get(f"rgbw/{args.site}/state/identity/*", timeout=2.0):
             if reply.ok is not None:
                 ident = msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
-                print(f"state: {ident['device']} at ({ident['x']:.2f}, {ident['y']:.2f})")
+                print(
+                    f"state: {ident['device']} at ({ident['x']:.2f}, {ident['y']:.2f})", flush=True
+                )
 
-        # 2. Live updates. Callbacks must not block: print and return.
-        def on_occupancy(sample: zenoh.Sample) -> None:
-            occ = msgpack.unpackb(sample.payload.to_bytes(), raw=False)
-            lag = occ["published"] - occ["t"]
-            people = ", ".join(
-                f"({p['x']:.1f}, {p['y']:.1f})" + (f" {p['device']}" if p["device"] else "")
-                for p in occ["people"]
-            )
-            print(f"t={occ['t']} +{lag} ms: {len(occ['people'])} people {people}")
-
-        def on_identity(sample: zenoh.Sample) -> None:
-            m = msgpack.unpackb(sample.payload.to_bytes(), raw=False)
-            print(
-                f"{m['device']}: ({m['x']:.2f}, {m['y']:.2f}) ±{m['error_m']:.1f} m, "
-                f"track {m['track']}, confidence {m['confidence']:.2f}"
-            )
-
+        # 2. Live updates. The callbacks run in Zenoh's threads: they only queue the bytes.
+        inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         subs = [
-            session.declare_subscriber(f"rgbw/{args.site}/occupancy", on_occupancy),
-            session.declare_subscriber(f"rgbw/{args.site}/identity/*", on_identity),
+            session.declare_subscriber(
+                f"rgbw/{args.site}/occupancy",
+                lambda s: inbox.put(("occupancy", s.payload.to_bytes())),
+            ),
+            session.declare_subscriber(
+                f"rgbw/{args.site}/identity/*",
+                lambda s: inbox.put(("identity", s.payload.to_bytes())),
+            ),
         ]
+        end = None if args.seconds is None else time.monotonic() + args.seconds
         with contextlib.suppress(KeyboardInterrupt):
-            done.wait(args.seconds)
+            while end is None or time.monotonic() < end:
+                left = 0.5 if end is None else min(0.5, max(end - time.monotonic(), 0.0))
+                try:
+                    kind, data = inbox.get(timeout=left)
+                except queue.Empty:
+                    continue
+                m = msgpack.unpackb(data, raw=False)
+                line = occupancy_line(m) if kind == "occupancy" else identity_line(m)
+                print(line, flush=True)
         for s in subs:
             s.undeclare()
         time.sleep(0.05)
