@@ -105,3 +105,13 @@ def test_output_decoders_refuse_non_finite_tracks(track: float) -> None:
         )
     with pytest.raises(PayloadError, match="identity"):
         codec.decode_identity({"t": 1, "published": 2, "x": 1, "y": 2, "track": track})
+
+
+def test_a_nan_confidence_is_published_as_0_not_nan() -> None:
+    """``min(max(nan, 0), 1)`` is NaN: a confidence outside the documented [0, 1]."""
+    p = codec.PersonOut(
+        x=1.0, y=2.0, device="d", confidence=float("nan"), device_confidence=float("nan")
+    )
+    m = p.as_map()
+    assert m["confidence"] == 0.0 and m["device_confidence"] == 0.0
+    assert codec.PersonOut(x=0.0, y=0.0, confidence=float("inf")).as_map()["confidence"] == 1.0

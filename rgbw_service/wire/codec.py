@@ -270,12 +270,19 @@ class PersonOut:
             "y": float(self.y),
             "track": None if self.track is None else int(self.track),
             "device": self.device,
-            "confidence": float(min(max(self.confidence, 0.0), 1.0)),
+            "confidence": _share(self.confidence),
             "error_m": float(self.error_m),
         }
         if self.device_confidence is not None:
-            out["device_confidence"] = float(min(max(self.device_confidence, 0.0), 1.0))
+            out["device_confidence"] = _share(self.device_confidence)
         return out
+
+
+def _share(v: float) -> float:
+    """A probability as published: clamped to [0, 1], and NaN (which the clamp lets through,
+    and the documented range excludes) as 0, no confidence."""
+    v = float(v)
+    return 0.0 if math.isnan(v) else min(max(v, 0.0), 1.0)
 
 
 def occupancy_payload(t: int, published: int, people: Iterable[PersonOut]) -> dict[str, Any]:
@@ -285,7 +292,8 @@ def occupancy_payload(t: int, published: int, people: Iterable[PersonOut]) -> di
 
 def identity_payload(t: int, published: int, person: PersonOut) -> dict[str, Any]:
     """``rgbw/<site>/identity/<device>``: ``{"t", "published", "device", "x", "y", "track",
-    "confidence", "error_m"}`` (only for a person with a device)."""
+    "confidence", "error_m", "device_confidence"}`` (only for a person with a device;
+    ``device_confidence`` when the person has one)."""
     if person.device is None:
         raise PayloadError("device: an identity payload needs an assigned device")
     m = person.as_map()
