@@ -1,17 +1,23 @@
 """The camera agent: capture → background subtraction → ``rgbw/<site>/cam/<camera>/fg``.
 
 The loop captures a frame, stamps it with the wall clock (UNIX ms) right after capture, updates
-the background model and publishes the mask. When the stream drops (a read fails on a live
-source) or cannot be opened, the agent releases it and reconnects with exponential back-off
-(logged). A file source ends the run at its end (or starts again with ``loop``). The first
-frame of every opened source is checked (:meth:`ForegroundExtractor.check_frame`): frames that
-cannot give the site's mask (another aspect ratio, not an 8-bit image) end the run with an
-:class:`InputError`, as that will not get better by itself. Back-off and rate-limit waits end
-at once when the agent is stopped. Counters: ``captured``, ``published``, ``failed`` (publish
-errors and unreadable frames), ``learning`` (frames used only to learn the background),
-``reconnects``, ``open_failures``, and, with a publisher that knows (Zenoh), ``unmatched``:
-published masks that no subscriber matched (no router, no ``rgbw-serve``), which reach no one;
-the agent logs when that starts and when subscribers are back.
+the background model and publishes the mask. Published stamps strictly increase (a frame read
+in the same millisecond as the previous one gets the next millisecond: ``rgbw-serve`` drops a
+frame whose camera and ``t`` it has seen as a duplicate). ``max_fps`` paces a file (its frames
+wait for the reader), while a live source is read at its own pace and the frames that come
+before the next is due are skipped (counted in ``skipped``): a stream read more slowly than it
+sends queues its frames, which would get ever staler. When the stream drops (a read fails on a
+live source) or cannot be opened, the agent releases it and reconnects with exponential
+back-off (logged). A file source ends the run at its end (or starts again with ``loop``). The
+first frame of every opened source is checked (:meth:`ForegroundExtractor.check_frame`):
+frames that cannot give the site's mask (another aspect ratio, not an 8-bit image) end the run
+with an :class:`InputError`, as that will not get better by itself. Back-off and rate-limit
+waits end at once when the agent is stopped. Counters: ``captured``, ``published``, ``failed``
+(publish errors and unreadable frames), ``learning`` (frames used only to learn the
+background), ``skipped`` (frames of a live source over ``max_fps``), ``reconnects``,
+``open_failures``, and, with a publisher that knows (Zenoh), ``unmatched``: published masks
+that no subscriber matched (no router, no ``rgbw-serve``), which reach no one; the agent logs
+when that starts and when subscribers are back.
 """
 
 from __future__ import annotations
@@ -36,6 +42,11 @@ MATCHING_GRACE_S = 1.0
 """For this long after its first mask the agent does not count masks as ``unmatched``: a new
 publisher learns who subscribes only after a round trip to the router, s."""
 
+STAMP_BUMP_MS = 1000
+"""A frame stamped at most this much before the previous mask's ``t`` (same millisecond, a
+small clock slew) gets that ``t`` + 1 ms; a larger step back is left as it is, for
+``rgbw-serve`` to take as a clock step."""
+
 
 class CameraAgent:
     """Publish the foreground masks of one camera of a site.
@@ -46,7 +57,8 @@ class CameraAgent:
     source_factory : opens the frame source (called again to reconnect)
     publisher : where masks go
     extractor : the background model (default: MOG2 at the camera's mask size)
-    max_fps : cap on the capture rate (None: the source's pace; files default to their fps)
+    max_fps : cap on the capture rate (None: the source's pace; files default to their fps):
+        a file is played at this rate, a live source's frames over it are skipped
     backoff_s : (first, maximum) reconnect delays, seconds
     loop : start a file again at its end
     clock_ms, sleep : injectable wall clock (UNIX ms) and sleep, for tests (default sleep:
@@ -88,6 +100,7 @@ class CameraAgent:
         self._matching = publisher if isinstance(publisher, MatchingPublisher) else None
         self._unmatched_run = 0  # masks in a row that no subscriber matched
         self._first_put: float | None = None  # time.monotonic() of the first publish
+        self._last_t: int | None = None  # the last published mask's t
         self._lock = threading.Lock()
         self.stop_event = threading.Event()
         self.sleep: Callable[[float], object] = self.stop_event.wait if sleep is None else sleep
@@ -165,7 +178,8 @@ class CameraAgent:
                 limiter = RateLimiter(fps, sleep=self.sleep)
                 first = True
             assert limiter is not None
-            limiter.wait()
+            if not source.is_live:  # a file waits for its reader; a live source does not
+                limiter.wait()
             if self.stop_event.is_set():
                 break
             frame = source.read()
@@ -193,6 +207,9 @@ class CameraAgent:
                     source.release()
                     raise InputError(f"--source: camera {self.camera.id}: {exc}") from None
             delay = self.backoff_s[0]
+            if source.is_live and not limiter.due():
+                self._inc("skipped")
+                continue
             self._inc("captured")
             try:
                 mask = self.extractor.apply(frame)
@@ -203,6 +220,9 @@ class CameraAgent:
             if mask is None:
                 self._inc("learning")
                 continue
+            if self._last_t is not None and self._last_t - STAMP_BUMP_MS < t <= self._last_t:
+                t = self._last_t + 1
+            self._last_t = t
             try:
                 self.publisher.put(self.key, codec.encode(codec.FgFrame(t, self.camera.id, mask)))
                 self._inc("published")

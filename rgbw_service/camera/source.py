@@ -70,7 +70,10 @@ def open_source(spec: str) -> FrameSource:
 
 
 class RateLimiter:
-    """Sleeps so that calls to :meth:`wait` happen at most ``max_fps`` times per second."""
+    """Keeps frames to at most ``max_fps`` per second: :meth:`wait` sleeps until the next frame
+    is due (a file, which waits for its reader), :meth:`due` tells whether a frame that came
+    now is due (a live source, whose frames come at their own pace and must be read as they
+    come, or they queue up and get stale)."""
 
     def __init__(
         self,
@@ -94,3 +97,17 @@ class RateLimiter:
             self.sleep(self._next - now)
             now = self._next
         self._next = now + self.period
+
+    def due(self, tolerance: float = 0.25) -> bool:
+        """Whether a frame read now keeps within the rate; never sleeps. A frame up to
+        ``tolerance`` × the period early is due, so that a camera whose pace is the cap, with
+        some jitter, loses no frame; the schedule moves by one period per due frame, so that
+        on average the rate stays within the cap."""
+        if self.period is None:
+            return True
+        now = self.clock()
+        if self._next is not None and now < self._next - tolerance * self.period:
+            return False
+        start = now if self._next is None or now - self._next >= self.period else self._next
+        self._next = start + self.period
+        return True

@@ -30,6 +30,10 @@ from rgbw_service.transport.zenoh_config import (
     settings_from_args,
 )
 
+MAX_FPS = 1000
+"""The highest ``--max-fps``: a mask's ``t`` is in ms, and ``rgbw-serve`` drops a second mask
+of the same camera and ``t`` as a duplicate."""
+
 
 def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
@@ -42,7 +46,8 @@ def register(sub: Any) -> None:
         "--max-fps",
         type=float,
         default=None,
-        help="cap on the capture rate, frames/s (default: none)",
+        help="cap on the capture rate, frames/s (default: none), at most 1000: a file plays "
+        "at this rate (without it, at its own fps); a live source's frames over it are skipped",
     )
     subtractors = ("mog2", "knn")  # OpenCV's background subtractors
     p.add_argument("--method", choices=subtractors, default="mog2", help="(default mog2)")
@@ -64,8 +69,11 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise InputError(
             f"--learning-frames: expected 0 or more frames, got {args.learning_frames}"
         )
-    if args.max_fps is not None and not args.max_fps > 0:
-        raise InputError(f"--max-fps: expected a positive rate, got {args.max_fps:g}")
+    if args.max_fps is not None and not 0 < args.max_fps <= MAX_FPS:
+        raise InputError(
+            f"--max-fps: expected a rate above 0 and at most {MAX_FPS} frames/s "
+            f"(masks are stamped in ms), got {args.max_fps:g}"
+        )
     if is_live_spec(args.source):
         if args.loop:
             raise InputError(
@@ -139,7 +147,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     print(
         f"camera {cam.id}: captured {counters['captured']}, published {counters['published']}, "
         f"failed {counters['failed']}, reconnects {counters['reconnects']}, "
-        f"unmatched {counters['unmatched']}"
+        f"unmatched {counters['unmatched']}, skipped {counters['skipped']}, "
+        f"open failures {counters['open_failures']}"
     )
     if counters["learning"] and not counters["published"]:
         ended = "stopped" if agent.stop_event.is_set() else "the source ended"
