@@ -98,9 +98,10 @@ def test_calibrate_says_what_it_fits_on_a_terminal(
     oracle: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     def fit(*_: object) -> None:
-        raise InputError("samples: expected at least 20 labelled samples, got 6")
+        raise InputError("samples: the fit failed")
 
     monkeypatch.setattr("rgbw_service.cli.calibrate.fit_model", fit)
+    monkeypatch.setattr("rgbw_service.cli.calibrate.MIN_SAMPLES", 1)  # the 6 samples reach it
     tty = _Tty()
     monkeypatch.setattr("sys.stderr", tty)
     assert main(["calibrate", str(oracle), "-o", str(tmp_path / "m.rgbw")]) == 2
