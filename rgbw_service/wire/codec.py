@@ -121,7 +121,8 @@ def unpack(data: bytes) -> Any:
         return msgpack.unpackb(data, raw=False, strict_map_key=False)
     except (ValueError, TypeError, OverflowError, msgpack.UnpackException) as exc:
         # TypeError: a map key that is itself a map or an array ("unhashable type")
-        raise PayloadError(f"payload: not a msgpack object ({exc or type(exc).__name__})") from None
+        why = str(exc) or type(exc).__name__  # msgpack's nesting-limit error has no text
+        raise PayloadError(f"payload: not a msgpack object ({why})") from None
 
 
 def _int_field(p: Mapping[str, Any], name: str, *, lo: int = 0, hi: int = T_MAX) -> int:
@@ -156,12 +157,9 @@ def decode_fg(payload: Any) -> FgFrame:
     p = _as_map(payload)
     t = _int_field(p, "t")
     camera = _str_field(p, "camera")
-    width = _int_field(p, "width", lo=1)
-    height = _int_field(p, "height", lo=1)
-    if width > MAX_MASK_SIDE or height > MAX_MASK_SIDE:
-        raise PayloadError(
-            f"width, height: at most {MAX_MASK_SIDE} pixels each, got {width}×{height}"
-        )
+    # each side its own check, so that the error (and rgbw-serve's invalid:<field>) names it
+    width = _int_field(p, "width", lo=1, hi=MAX_MASK_SIDE)
+    height = _int_field(p, "height", lo=1, hi=MAX_MASK_SIDE)
     if "mask" not in p:
         raise PayloadError("mask: field required")
     raw = p["mask"]
