@@ -51,6 +51,21 @@ def test_samples_of_a_phone_clock_far_ahead_are_counted_and_not_kept(ahead_ms: i
     assert fu.held_rss <= 20
 
 
+def test_a_sample_dropped_as_future_is_taken_when_sent_again_in_time() -> None:
+    """Its readings were remembered by the duplicate filter although dropped, so a resend once
+    the camera had caught up was counted ``duplicate_rss`` and lost."""
+    fu = Fuser(adaptive=False, wait_ms=0)
+    fu.push(_f(T), T)
+    early = _s(T + 15_000)
+    fu.push(early, T)
+    assert fu.counters["future_rss"] == 1 and fu.counters["rss"] == 0
+    fu.push(_f(T + 7_000), T + 7_000)
+    fu.push(early, T + 7_000)  # 8 s ahead now: within the 10 s skew
+    assert fu.counters["duplicate_rss"] == 0 and fu.counters["rss"] == 1
+    fu.push(early, T + 7_000)  # and now it is a duplicate
+    assert fu.counters["duplicate_rss"] == 1
+
+
 def test_buffer_stays_bounded_while_the_camera_is_down() -> None:
     """Ten minutes without frames, five phones at 15 Hz: samples the camera's timeline has left
     behind expire (counted); the frame after the outage still gets its window."""

@@ -161,7 +161,7 @@ class Fuser:
 
     def _push_rss(self, s: RssSample, arrival_ms: int, timeline: tuple[int, int] | None) -> None:
         # One key per reading (the time last: see .recent on why keys of one name never collide)
-        new = {a: v for a, v in s.rss.items() if not self._duplicate("rss", s.device, a, s.t)}
+        new = {a: v for a, v in s.rss.items() if ("rss", s.device, a, s.t) not in self._seen}
         floor = self._floor(arrival_ms)
         if new and floor is not None and s.t <= floor:
             self.counters["expired_rss"] += 1
@@ -169,6 +169,9 @@ class Fuser:
         if new and timeline is not None and s.t > timeline[1] + self.skew_ms:
             self.counters["future_rss"] += 1
             return
+        # remembered only once taken: a sample dropped above and sent again is no duplicate
+        for a in new:
+            self._seen.add(("rss", s.device, a, s.t))
         held = self._held_sample(s.device, s.t)
         if held is not None:  # readings still held whose keys the filter has forgotten
             new = {a: v for a, v in new.items() if a not in self._rss[held][2].rss}
