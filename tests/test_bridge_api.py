@@ -262,8 +262,8 @@ CASES = [
         422,
         err(
             "path.device",
-            "device: expected a key-expression chunk of letters, digits and '_.:-' (no '/', "
-            "'*', '?', '#', '$', not starting with '.', ':', '-' or '@'), got 'p*1'",
+            "device: expected a key-expression chunk of ASCII letters, digits and '_.:-', "
+            "not starting with '.', ':' or '-', got 'p*1'",
         ),
         path="/v1/sites/lab/phones/p*1/rss",
     ),
@@ -273,8 +273,8 @@ CASES = [
         422,
         err(
             "path.device",
-            "device: expected a key-expression chunk of letters, digits and '_.:-' (no '/', "
-            "'*', '?', '#', '$', not starting with '.', ':', '-' or '@'), got 'p/1'",
+            "device: expected a key-expression chunk of ASCII letters, digits and '_.:-', "
+            "not starting with '.', ':' or '-', got 'p/1'",
         ),
         path="/v1/sites/lab/phones/p%2F1/rss",
     ),
@@ -296,8 +296,8 @@ CASES = [
             (
                 2,
                 "readings.2.device",
-                "device: expected a key-expression chunk of letters, digits and '_.:-' (no "
-                "'/', '*', '?', '#', '$', not starting with '.', ':', '-' or '@'), got 'p/3'",
+                "device: expected a key-expression chunk of ASCII letters, digits and '_.:-', "
+                "not starting with '.', ':' or '-', got 'p/3'",
             ),
             (3, "readings.3.rss", "expected a number (dBm), got string 'weak'"),
         ),

@@ -28,8 +28,8 @@ def check_chunk(value: str, what: str) -> str:
     """Return ``value`` if it can be one chunk of a key expression, else raise PayloadError."""
     if not is_chunk(value):
         raise PayloadError(
-            f"{what}: expected a key-expression chunk of letters, digits and '_.:-' "
-            f"(no '/', '*', '?', '#', '$', not starting with '.', ':', '-' or '@'), got {value!r}"
+            f"{what}: expected a key-expression chunk of ASCII letters, digits and '_.:-', "
+            f"not starting with '.', ':' or '-', got {value!r}"
         )
     return value
 
