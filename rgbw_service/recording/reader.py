@@ -114,9 +114,14 @@ class Recording:
                     )
                 key, payload = rec
                 if not isinstance(key, str):
-                    raise RecordingError(f"{path}: record {index}: key: expected a string")
+                    raise RecordingError(
+                        f"{path}: record {index}: key: expected a string, got {_kind(key)}"
+                    )
                 if not isinstance(payload, dict):
-                    raise RecordingError(f"{path}: record {index}: payload: expected a map")
+                    raise RecordingError(
+                        f"{path}: record {index}: payload: expected a map (the wire payload "
+                        f"embedded as a map, not packed), got {_kind(payload)}"
+                    )
                 t = payload.get("t")
                 if isinstance(t, bool) or not isinstance(t, int) or t < 0:
                     got = "no t field" if "t" not in payload else f"{type(t).__name__} {t!r}"
@@ -164,13 +169,11 @@ class Recording:
                 line = reader.line_num
                 if len(row) != 5:
                     raise RecordingError(f"{path}: line {line}: expected 5 fields, got {len(row)}")
-                try:
-                    t, person = int(row[0]), int(row[1])
-                    x, y = float(row[2]), float(row[3])
-                except ValueError as exc:
-                    raise RecordingError(f"{path}: line {line}: {exc}") from None
-                if not (math.isfinite(x) and math.isfinite(y)):
-                    raise RecordingError(f"{path}: line {line}: x, y must be finite")
+                where = f"{path}: line {line}"
+                t = _int_cell(where, "t", row[0], "UNIX ms")
+                person = _int_cell(where, "person", row[1], "a person id")
+                x = _float_cell(where, "x", row[2])
+                y = _float_cell(where, "y", row[3])
                 if last_t is not None and t < last_t:
                     raise RecordingError(f"{path}: line {line}: t={t} before t={last_t}")
                 last_t = t
@@ -187,6 +190,34 @@ class Recording:
                 device=tuple(r.device for r in rows),
                 line=rows[0].line,
             )
+
+
+def _kind(value: object) -> str:
+    """The msgpack type of a decoded value, for error messages."""
+    if isinstance(value, bytes):
+        return "bin"
+    if isinstance(value, list | tuple):
+        return "array"
+    return {"dict": "map", "NoneType": "nil"}.get(type(value).__name__, type(value).__name__)
+
+
+def _int_cell(where: str, column: str, cell: str, what: str) -> int:
+    try:
+        return int(cell)
+    except ValueError:
+        raise RecordingError(
+            f"{where}: invalid literal for {column}: expected an integer ({what}), got {cell!r}"
+        ) from None
+
+
+def _float_cell(where: str, column: str, cell: str) -> float:
+    try:
+        v = float(cell)
+    except ValueError:
+        raise RecordingError(f"{where}: {column}: expected a number (m), got {cell!r}") from None
+    if not math.isfinite(v):
+        raise RecordingError(f"{where}: x, y must be finite numbers (m), got {column} = {cell!r}")
+    return v
 
 
 def _text_lines(path: Path, f: IO[bytes]) -> Iterator[str]:

@@ -11,9 +11,10 @@ rejected with the field's path and the reason (:class:`rgbw_service.errors.SiteE
 
 from __future__ import annotations
 
+import codecs
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, TypeVar
 
 import numpy as np
 from pydantic import (
@@ -80,7 +81,7 @@ def _some_cameras(cameras: tuple[Camera, ...]) -> tuple[Camera, ...]:
     # valid, so a bad camera is not followed by a spurious "at least 1 item" error
     if not cameras:
         raise ValueError("at least one camera is needed")
-    return cameras
+    return _unique_ids(cameras)
 
 
 class _Frozen(BaseModel):
@@ -168,6 +169,19 @@ class Antenna(_Frozen):
     beta: StrictFloat = Field(gt=1.0, le=6.0, description="path-loss exponent")
 
 
+_Listed = TypeVar("_Listed", Camera, Antenna)
+
+
+def _unique_ids(items: tuple[_Listed, ...]) -> tuple[_Listed, ...]:
+    # a field's AfterValidator, so that the error names the list (``antennas``), not the root
+    first: dict[str, int] = {}
+    for n, item in enumerate(items):
+        if item.id in first:
+            raise ValueError(f"the id {item.id!r} is listed twice (items {first[item.id]} and {n})")
+        first[item.id] = n
+    return items
+
+
 class Site(_Frozen):
     """A whole site file, schema ``rgbw.site/1``."""
 
@@ -176,24 +190,11 @@ class Site(_Frozen):
     ground: Ground
     person: Person
     cameras: Annotated[tuple[Camera, ...], AfterValidator(_some_cameras)]
-    antennas: tuple[Antenna, ...] = Field(default=())
+    antennas: Annotated[tuple[Antenna, ...], AfterValidator(_unique_ids)] = Field(default=())
 
     model_config = ConfigDict(
         extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True
     )
-
-    @model_validator(mode="after")
-    def _unique_ids(self) -> Site:
-        for kind, ids in (
-            ("cameras", [c.id for c in self.cameras]),
-            ("antennas", [a.id for a in self.antennas]),
-        ):
-            seen: set[str] = set()
-            for i in ids:
-                if i in seen:
-                    raise ValueError(f"{kind}: the id {i!r} is listed twice")
-                seen.add(i)
-        return self
 
     # -- convenience -------------------------------------------------------------------------
     def camera(self, camera_id: str | None = None) -> Camera:
@@ -252,13 +253,17 @@ def load_site(path: str | Path) -> Site:
     if p.is_dir():
         p = p / "site.json"
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
     except OSError as exc:
         raise SiteError(f"{p}: cannot read the site file: {exc.strerror}") from None
+    # a leading byte-order mark (Windows editors write one) is skipped, as in truth.csv
+    bom = len(codecs.BOM_UTF8) if raw.startswith(codecs.BOM_UTF8) else 0
+    try:
+        text = raw[bom:].decode("utf-8")
     except UnicodeDecodeError as exc:
         raise SiteError(
             f"{p}: not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset "
-            f"{exc.start}); a site file is UTF-8 JSON"
+            f"{bom + exc.start}); a site file is UTF-8 JSON"
         ) from None
     try:
         data = json.loads(text)
