@@ -98,7 +98,13 @@ def scan_recording(
     antennas = recording.site.antenna_ids
     scan = RecordingScan(0, Counter[str]())
     rows = recording.truth_frames() if truth else None
-    pending = None if rows is None else next(rows, None)
+    # a truth error is raised after the whole stream is read: an error of the stream itself
+    # (which may be why the truth does not match it) is said first
+    truth_error: RecordingError | None = None
+    try:
+        pending = None if rows is None else next(rows, None)
+    except RecordingError as exc:
+        truth_error, rows, pending = exc, None, None
     messages = (m for _, _, m in recording.messages())
     for msg in _without_repeats(messages, cam, scan.left_out):
         if isinstance(msg, RssSample):
@@ -106,10 +112,17 @@ def scan_recording(
             clean_sample(msg, antennas, scan.left_out)
         elif isinstance(msg, FgFrame) and msg.camera == cam:
             scan.frames += 1
-            if pending is not None and pending.t < msg.t:
-                raise _unmatched_truth(recording, pending, cam)
-            if rows is not None and pending is not None and pending.t == msg.t:
-                pending = next(rows, None)
+            if rows is None or pending is None:
+                continue
+            try:
+                if pending.t < msg.t:
+                    raise _unmatched_truth(recording, pending, cam)
+                if pending.t == msg.t:
+                    pending = next(rows, None)
+            except RecordingError as exc:
+                truth_error, rows, pending = exc, None, None
+    if truth_error is not None:
+        raise truth_error
     if pending is not None and scan.frames:  # rows after the last frame (none: the caller says)
         raise _unmatched_truth(recording, pending, cam)
     return scan
