@@ -19,12 +19,13 @@ from typing import Any
 from rgbw_service.errors import InputError, RgbwError, SiteError
 from rgbw_service.methods import registry
 from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper, warm_up
-from rgbw_service.serve.node import ServeNode
+from rgbw_service.serve.node import ROLE, ServeNode
 from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.serve.service import DEFAULT_IDENTITY_TTL_MS, Service
 from rgbw_service.site.model import Site, load_site
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
 from rgbw_service.stream.fuser import DEFAULT_SKEW_MS, DEFAULT_WAIT_MS
+from rgbw_service.transport.presence import live_idents
 from rgbw_service.transport.publisher import ZenohPublisher
 from rgbw_service.transport.zenoh_config import (
     add_zenoh_arguments,
@@ -182,6 +183,26 @@ def build_service(args: argparse.Namespace, publisher: Any) -> Service:
     )
 
 
+def warn_of_other_daemons(session: Any, site: str, ident: str) -> list[str]:
+    """Warn when another ``rgbw-serve`` of ``site`` is alive: both publish the site's
+    occupancy and identity keys, and a consumer cannot tell their outputs apart (a site has
+    one daemon; ``docs/serve.md``). Returns the other daemons' ids."""
+    others = [i for i in live_idents(session, site, ROLE) if i != ident]
+    if others:
+        log.warning(
+            "rgbw-serve %s: another rgbw-serve of site %r is alive (%s; one that died without "
+            "closing its session stays listed for some seconds): both would publish "
+            "rgbw/%s/occupancy and rgbw/%s/identity/*, which consumers cannot tell apart; run "
+            "one daemon per site",
+            ident,
+            site,
+            ", ".join(others),
+            site,
+            site,
+        )
+    return others
+
+
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     check_arguments(args)
     conf = build_config(settings_from_args(args))
@@ -193,6 +214,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     with open_session(conf) as session:
         publisher = ZenohPublisher(session)
         service = build_service(args, publisher)
+        warn_of_other_daemons(session, service.site.site, ident)
         with ServeNode(session, service, ident=ident):
             # what start-up built (modules, model, site) lives as long as the daemon: kept out
             # of the garbage collector's full passes, which then only walk per-frame objects

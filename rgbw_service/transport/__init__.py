@@ -14,7 +14,7 @@
 
 from rgbw_service.transport.encoding import MSGPACK, msgpack_encoding
 from rgbw_service.transport.loopback import free_port, loopback_settings
-from rgbw_service.transport.presence import Presence, status_payload
+from rgbw_service.transport.presence import Presence, live_idents, status_payload
 from rgbw_service.transport.publisher import MemoryPublisher, Publisher, ZenohPublisher
 from rgbw_service.transport.zenoh_config import (
     TransportError,
@@ -36,6 +36,7 @@ __all__ = [
     "add_zenoh_arguments",
     "build_config",
     "free_port",
+    "live_idents",
     "loopback_settings",
     "msgpack_encoding",
     "open_session",

@@ -51,6 +51,19 @@ def status_payload(
     return pack(body)
 
 
+def live_idents(session: zenoh.Session, site: str, role: str, timeout_s: float = 1.0) -> list[str]:
+    """The ids of the programs of ``role`` on ``site`` whose liveliness token ``session`` can
+    see now (sorted; waits at most ``timeout_s`` for the answers)."""
+    prefix = keys.alive_all(site, role).removesuffix("*")
+    found = set()
+    for reply in session.liveliness().get(keys.alive_all(site, role), timeout=timeout_s):
+        if reply.ok is not None:
+            key = str(reply.ok.key_expr)
+            if key.startswith(prefix):
+                found.add(key.removeprefix(prefix))
+    return sorted(found)
+
+
 class Presence:
     """The liveliness token and status queryable of one program; a context manager.
 

@@ -86,6 +86,11 @@ def alive(site: str, role: str, ident: str) -> str:
     return f"{_site(site)}/alive/{check_chunk(role, 'role')}/{check_chunk(ident, 'id')}"
 
 
+def alive_all(site: str, role: str) -> str:
+    """The liveliness tokens of every program of ``role`` on ``site``."""
+    return f"{_site(site)}/alive/{check_chunk(role, 'role')}/*"
+
+
 @dataclass(frozen=True)
 class ParsedKey:
     """An input key split into its parts: ``kind`` is ``"fg"`` or ``"rss"``."""
