@@ -139,3 +139,27 @@ def test_rate_limiter_and_bad_settings() -> None:
         ForegroundExtractor().apply(np.zeros((4, 4), np.uint8))
     with pytest.raises(InputError, match="cannot open"):
         OpenCVSource("/nonexistent/video.avi")
+
+
+def test_health_says_source_down_while_a_live_stream_reconnects(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """It stayed "ok" for as long as a stream that had delivered frames was down."""
+    monkeypatch.setattr(_Flaky, "opens", 1)  # every open succeeds: 3 frames, then a drop
+    seen: list[str] = []
+    agent: CameraAgent
+
+    def during_backoff(_: float) -> None:
+        seen.append(agent.snapshot()["health"])
+
+    agent = CameraAgent(
+        default_site(),
+        "cam0",
+        _Flaky,
+        MemoryPublisher(),
+        extractor=ForegroundExtractor(learning_frames=1),
+        sleep=during_backoff,
+    )
+    agent.run(max_frames=5)
+    assert seen and set(seen) == {"source down"}
+    assert agent.snapshot()["health"] == "ok"  # frames came again after the reconnect

@@ -101,6 +101,7 @@ class CameraAgent:
         self._unmatched_run = 0  # masks in a row that no subscriber matched
         self._first_put: float | None = None  # time.monotonic() of the first publish
         self._last_t: int | None = None  # the last published mask's t
+        self._down = False  # the source dropped (or cannot be opened again) since its last frame
         self._lock = threading.Lock()
         self.stop_event = threading.Event()
         self.sleep: Callable[[float], object] = self.stop_event.wait if sleep is None else sleep
@@ -116,6 +117,8 @@ class CameraAgent:
         health = "ok" if c.get("published", 0) or c.get("learning", 0) else "starting"
         if c.get("open_failures", 0) and not c.get("captured", 0):
             health = "no source"
+        elif self._down:
+            health = "source down"
         return {"counters": c, "health": health, "camera": self.camera.id}
 
     def _open(self) -> FrameSource | None:
@@ -189,6 +192,7 @@ class CameraAgent:
                 source.release()
                 source = None
                 if live:  # the stream dropped: reconnect after a back-off
+                    self._down = True
                     self._inc("reconnects")
                     log.warning(
                         "camera %s: stream dropped; reconnecting in %.1f s", self.camera.id, delay
@@ -207,6 +211,7 @@ class CameraAgent:
                     source.release()
                     raise InputError(f"--source: camera {self.camera.id}: {exc}") from None
             delay = self.backoff_s[0]
+            self._down = False
             if source.is_live and not limiter.due():
                 self._inc("skipped")
                 continue
