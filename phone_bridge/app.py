@@ -161,6 +161,9 @@ def create_app(
     app = FastAPI(
         title="rgbw phone bridge",
         version=API_VERSION,
+        # a path with a trailing slash is an unknown path (404 in the ErrorBody shape, as
+        # documented), not a bodiless 307 that behind a TLS proxy may point at http://
+        redirect_slashes=False,
         description=(
             "HTTP ingest of phones' RSS samples for rgbw; see docs/phone_bridge.md. Unknown "
             "paths answer 404 and other methods 405, in the ErrorBody shape (field 'path')."

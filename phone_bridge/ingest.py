@@ -29,7 +29,7 @@ from phone_bridge.schemas import Rejection
 from phone_bridge.settings import BridgeSettings
 from rgbw_service.site import Site
 from rgbw_service.wire import keys
-from rgbw_service.wire.codec import RssSample, encode, split_rss_values
+from rgbw_service.wire.codec import T_MAX, RssSample, encode, split_rss_values
 
 
 class _Strict(BaseModel):
@@ -38,21 +38,23 @@ class _Strict(BaseModel):
 
 class PhoneEnvelope(_Strict):
     samples: list[Any]
-    sent: StrictInt | None = Field(default=None, ge=0)
+    sent: StrictInt | None = Field(default=None, ge=0, le=T_MAX)
 
 
 class GatewayEnvelope(_Strict):
     readings: list[Any]
-    sent: StrictInt | None = Field(default=None, ge=0)
+    sent: StrictInt | None = Field(default=None, ge=0, le=T_MAX)
 
 
+# times are UNIX ms in [0, 2**63 - 1], what the wire payload holds (docs/protocol.md); a
+# larger one would also overflow the clock arithmetic and stay in the source's offset estimate
 class _SampleShape(_Strict):
-    t: int = Field(ge=0)
+    t: int = Field(ge=0, le=T_MAX)
     rss: dict[str, Any] = Field(min_length=1)
 
 
 class _ReadingShape(_Strict):
-    t: int = Field(ge=0)
+    t: int = Field(ge=0, le=T_MAX)
     device: str
     rss: Any
 
@@ -85,10 +87,15 @@ def _shape_errors(exc: ValidationError, prefix: str, index: int) -> list[Rejecti
     return out
 
 
-def _number(value: Any) -> float | None:
+def _number(value: Any) -> float | str:
+    """A reading as a float, or the reason it is not a number of dBm."""
     if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    return float(value)
+        return f"expected a number (dBm), got {_describe(value)}"
+    try:
+        return float(value)
+    except OverflowError:  # an integer literal beyond a float's range (JSON allows it)
+        shown = str(value) if len(str(value)) <= 20 else str(value)[:17] + "..."
+        return f"RSS {shown} dBm outside [-120, 0]"
 
 
 @dataclass
@@ -183,8 +190,8 @@ class Ingest:
             problems: dict[str, str] = {}
             for antenna, v in s.rss.items():
                 num = _number(v)
-                if num is None:
-                    problems[antenna] = f"expected a number (dBm), got {_describe(v)}"
+                if isinstance(num, str):
+                    problems[antenna] = num
                 else:
                     values[antenna] = num
             clean, bad = split_rss_values(RssSample(s.t, device, values), self.antennas)
@@ -225,14 +232,8 @@ class Ingest:
                 rejected.append(Rejection(index=i, field=f"readings.{i}.device", reason=str(exc)))
                 ok = False
             num = _number(r.rss)
-            if num is None:
-                rejected.append(
-                    Rejection(
-                        index=i,
-                        field=f"readings.{i}.rss",
-                        reason=f"expected a number (dBm), got {_describe(r.rss)}",
-                    )
-                )
+            if isinstance(num, str):
+                rejected.append(Rejection(index=i, field=f"readings.{i}.rss", reason=num))
                 ok = False
             else:
                 _, bad = split_rss_values(RssSample(r.t, r.device, {antenna: num}), None)
@@ -240,7 +241,7 @@ class Ingest:
                     rejected.append(Rejection(index=i, field=f"readings.{i}.rss", reason=bad[0][1]))
                     ok = False
             ts[i] = r.t
-            if ok and num is not None:
+            if ok and not isinstance(num, str):
                 good[i] = (r.device, num)
         good_t, bad_t = self._timestamps(f"gateway:{antenna}", ts, env.sent, now_ms, "readings")
         rejected.extend(bad_t)

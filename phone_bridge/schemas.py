@@ -8,9 +8,16 @@ the batch.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
-_T = "capture time, UNIX milliseconds, by the clock of the device (phone or gateway) that took it"
+from rgbw_service.wire.codec import T_MAX
+
+_T = (
+    "capture time, UNIX milliseconds (an int64), by the clock of the device (phone or gateway) "
+    "that took it"
+)
 _SENT = (
     "the client's clock when it sent this request, UNIX ms (optional; improves the bridge's "
     "estimate of the client's clock offset)"
@@ -24,7 +31,7 @@ class _Model(BaseModel):
 class PhoneSample(_Model):
     """One sample of a phone: the RSS of every antenna it heard at ``t``."""
 
-    t: int = Field(ge=0, description=_T, examples=[1735732800123])
+    t: int = Field(ge=0, le=T_MAX, description=_T, examples=[1735732800123])
     rss: dict[str, float] = Field(
         min_length=1,
         description="antenna id (of the site file) → RSS in dBm, in [−120, 0]",
@@ -36,13 +43,13 @@ class PhoneBatch(_Model):
     """A batch of one phone's samples (``POST /v1/sites/{site}/phones/{device}/rss``)."""
 
     samples: list[PhoneSample] = Field(description="at most max_samples (default 1000)")
-    sent: int | None = Field(default=None, ge=0, description=_SENT)
+    sent: int | None = Field(default=None, ge=0, le=T_MAX, description=_SENT)
 
 
 class GatewayReading(_Model):
     """One reading of a gateway antenna: the RSS at which it heard ``device`` at ``t``."""
 
-    t: int = Field(ge=0, description=_T, examples=[1735732800123])
+    t: int = Field(ge=0, le=T_MAX, description=_T, examples=[1735732800123])
     device: str = Field(
         pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.:\-]*$",
         description="the phone's id (a key-expression chunk: letters, digits, '_.:-')",
@@ -55,7 +62,7 @@ class GatewayBatch(_Model):
     """A batch of one antenna's readings (``POST /v1/sites/{site}/gateways/{antenna}/rss``)."""
 
     readings: list[GatewayReading] = Field(description="at most max_samples (default 1000)")
-    sent: int | None = Field(default=None, ge=0, description=_SENT)
+    sent: int | None = Field(default=None, ge=0, le=T_MAX, description=_SENT)
 
 
 class Rejection(_Model):
@@ -89,8 +96,8 @@ class ErrorBody(_Model):
 class Health(_Model):
     """``GET /v1/health``."""
 
-    status: str = Field(description="'ok': the bridge is up", examples=["ok"])
-    zenoh: str = Field(
+    status: Literal["ok"] = Field(description="'ok': the bridge is up", examples=["ok"])
+    zenoh: Literal["connected", "disconnected"] = Field(
         description="'connected' or 'disconnected': whether the bridge's Zenoh session reaches "
         "a router or peer (while disconnected, batches are refused with 503)",
         examples=["connected"],
