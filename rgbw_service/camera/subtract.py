@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from rgbw_service.errors import InputError
+from rgbw_service.site.camera import same_aspect
 
 Method = Literal["mog2", "knn"]
 
@@ -90,8 +91,7 @@ class ForegroundExtractor:
             )
         h, w = frame.shape[:2]
         out_w, out_h = self.out_size
-        # the mask width that this frame's aspect ratio gives at the mask height
-        if abs(out_w - out_h * w / h) > max(1.0, 0.01 * out_w):
+        if not same_aspect((w, h), (out_w, out_h)):
             raise InputError(
                 f"frame: {w}×{h} pixels (aspect {w / h:.2f}) cannot give the site's "
                 f"{out_w}×{out_h} mask (aspect {out_w / out_h:.2f}) without distorting it"

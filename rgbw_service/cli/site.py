@@ -27,6 +27,7 @@ from rgbw_service.site.calibrate import (
     Intrinsics,
     calibrate_camera,
     load_points,
+    mask_aspect_problem,
     rescale_P,
 )
 from rgbw_service.site.camera import camera_center
@@ -82,6 +83,13 @@ def run_calibrate(ns: argparse.Namespace) -> int:
     if mask is None and cam is not None:
         mask = (cam.width, cam.height)
     pts = load_points(ns.points)
+    if mask is not None and (problem := mask_aspect_problem(pts.image, mask)) is not None:
+        if ns.mask is None and cam is not None:  # the site camera's mask
+            raise InputError(
+                f"--site {ns.site}: camera {cam.id}'s mask: {problem}; pass --mask with the "
+                "image's aspect ratio"
+            )
+        raise InputError(f"--mask: {problem}")
     intr = pts.intrinsics
     if ns.hfov is not None:
         intr = Intrinsics.from_hfov(ns.hfov, pts.image)

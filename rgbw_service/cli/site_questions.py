@@ -26,7 +26,7 @@ from rgbw_service.cli.site_values import (
     parse_xy,
     parse_yaw,
 )
-from rgbw_service.errors import InputError
+from rgbw_service.errors import InputError, SiteError
 from rgbw_service.site import ground_coverage
 from rgbw_service.site.model import Ground, Site
 from rgbw_service.site.setup import AntennaSpec, CameraSpec, SiteSpec, starter_site
@@ -99,10 +99,11 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
     """The :class:`SiteSpec` of ``site init``'s flags, asking for what is missing on a TTY.
 
     Every value is checked when it is given or answered; InputError names its flag. An
-    answered step that does not grid the area is asked again at once. A camera that sees
-    none of the ground is refused unless ``--allow-blind-camera``, as soon as it is known,
-    before the antennas; on a terminal its questions (those without a flag) are asked again,
-    with the last answers as defaults.
+    answered step that does not grid the area is asked again at once; a ``--step`` flag (or,
+    without a terminal, the default) that does not is a SiteError naming ``--step``. A camera
+    that sees none of the ground is refused unless ``--allow-blind-camera``, as soon as it is
+    known, before the antennas; on a terminal its questions (those without a flag) are asked
+    again, with the last answers as defaults.
     """
 
     def value(
@@ -130,8 +131,10 @@ def spec_from_args(ns: argparse.Namespace, *, interactive: bool, ask: Ask = inpu
     while True:
         step = value("step", "grid step (m)", 0.1, parse_step)
         problem = grid_problem(area, step)
-        if problem is None or not interactive or ns.step is not None:
-            break  # a --step flag that does not fit is refused by parse_site, naming the field
+        if problem is None:
+            break
+        if not interactive or ns.step is not None:  # a --step flag (or the default) that does
+            raise SiteError(problem)  # not fit (an impossible site): before the camera's questions
         print(f"  {problem}; asking again", file=sys.stderr)
     camera = CameraSpec(x=area[0], y=area[1])  # then the last answers, when asked again
     while True:

@@ -12,8 +12,9 @@ Two cases (``docs/site_tools.md``):
 
 Degenerate input is refused with the reason: too few points, non-finite values, repeated
 points, points on one line, coplanar points without intrinsics, pixels on one line, and points
-on both sides of the camera. Pixel coordinates are continuous: the centre of pixel column ``i``
-is at ``u = i + 0.5`` (``docs/site.md``).
+on both sides of the camera; :func:`load_points` also refuses pixels outside the image. Pixel
+coordinates are continuous: the centre of pixel column ``i`` is at ``u = i + 0.5``
+(``docs/site.md``).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from rgbw_service.errors import InputError, SiteError, format_validation_error
-from rgbw_service.site.camera import normalized_P, project
+from rgbw_service.site.camera import normalized_P, project, same_aspect
 from rgbw_service.site.model import StrictFloat, StrictInt
 
 POINTS_SCHEMA = "rgbw.calib-points/1"
@@ -110,9 +111,21 @@ def load_points(path: str | Path) -> PointsFile:
     if isinstance(data, dict) and data.get("schema") != POINTS_SCHEMA:
         raise SiteError(f"{p}: schema: expected {POINTS_SCHEMA!r}, got {data.get('schema')!r}")
     try:
-        return PointsFile.model_validate(data)
+        pts = PointsFile.model_validate(data)
     except ValidationError as exc:
         raise SiteError(format_validation_error(exc, source=str(p))) from None
+    W, H = pts.image.width, pts.image.height
+    outside = [
+        i for i, c in enumerate(pts.points) if not (0 <= c.pixel[0] <= W and 0 <= c.pixel[1] <= H)
+    ]
+    if outside:
+        i = outside[0]
+        more = f" (and {len(outside) - 1} more points outside)" if len(outside) > 1 else ""
+        raise SiteError(
+            f"{p}: points.{i}.pixel: expected (u, v) inside the image, 0 ≤ u ≤ {W} and "
+            f"0 ≤ v ≤ {H} (image: {W}×{H}), got {list(pts.points[i].pixel)}{more}"
+        )
+    return pts
 
 
 @dataclass(frozen=True)
@@ -301,6 +314,12 @@ def calibrate_camera(
         raise InputError(
             f"points: at least 6 correspondences are needed without intrinsics, got {len(world)}"
         )
+    for i in range(len(world)):  # a plane and one point off it leave P's third column free
+        if _flatness(np.delete(world, i, axis=0))[2] < _FLAT:
+            raise InputError(
+                f"points: all but point {i} lie on one plane; without intrinsics at least two "
+                "points off that plane are needed (or give the field of view or fx, fy, cx, cy)"
+            )
     P0 = dlt(world, pixels)
     e0 = _errors(P0, world, pixels)
     try:
@@ -313,7 +332,26 @@ def calibrate_camera(
     return Calibration(P0, e0, "DLT")
 
 
+def mask_aspect_problem(image: ImageSize, mask: tuple[int, int]) -> str | None:
+    """Why ``mask`` cannot be the image downsized (another aspect ratio), or None.
+
+    The rule of the camera agent (``docs/camera.md``): the mask width that the image's aspect
+    gives at the mask height within 1 pixel, or 1 % of the width; frames of another aspect are
+    refused there, so a ``P`` stretched to such a mask would never be used.
+    """
+    W, H = image.width, image.height
+    w, h = mask
+    if same_aspect((W, H), (w, h)):
+        return None
+    fit = f"{w}x{max(1, round(w * H / W))}"
+    return (
+        f"expected a mask of the {W}×{H} image's aspect ratio ({W / H:.2f}, e.g. {fit}), "
+        f"got {w}x{h} (aspect {w / h:.2f}); the camera agent refuses frames of another aspect"
+    )
+
+
 def rescale_P(P: np.ndarray, image: ImageSize, mask: tuple[int, int]) -> np.ndarray:
-    """P for a mask of ``(width, height)`` pixels from P of the measurement image."""
+    """P for a mask of ``(width, height)`` pixels from P of the measurement image (of the same
+    aspect ratio, :func:`mask_aspect_problem`)."""
     sx, sy = mask[0] / image.width, mask[1] / image.height
     return np.asarray(np.diag([sx, sy, 1.0]) @ np.asarray(P, dtype=float))

@@ -61,6 +61,15 @@ def pinhole_P(
     return np.asarray(K @ np.hstack([R, (-R @ C)[:, None]]))
 
 
+def same_aspect(image: tuple[int, int], mask: tuple[int, int]) -> bool:
+    """Whether a ``(width, height)`` image downsized to a ``(width, height)`` mask keeps its
+    aspect ratio: the mask width the image's aspect gives at the mask height, within 1 pixel
+    or 1 % of the width (rounding). The camera agent refuses frames that fail it, and
+    ``rgbw site calibrate-camera`` a mask that fails it."""
+    (W, H), (w, h) = image, mask
+    return abs(w - h * W / H) <= max(1.0, 0.01 * w)
+
+
 def normalized_P(P: np.ndarray) -> np.ndarray:
     """P scaled so that its third row gives the depth in metres (positive in front).
 

@@ -100,6 +100,17 @@ def starter_site(spec: SiteSpec) -> Site:
     return parse_site(data, source="site init")
 
 
+def share_text(share: float) -> str:
+    """A share in [0, 1] as a whole percentage; never "0%" for a camera that sees a little, nor
+    "100%" for one that misses a little (``site init`` refuses only a camera that sees none)."""
+    text = f"{100 * share:.0f}%"
+    if text == "0%" and share > 0.0:
+        return "under 1%"
+    if text == "100%" and share < 1.0:
+        return "over 99%"
+    return text
+
+
 def describe(site: Site) -> str:
     """A few lines about a site: area, grid, cameras (with ground coverage), antennas."""
     g = site.ground
@@ -113,7 +124,7 @@ def describe(site: Site) -> str:
         c = np.round(camera_center(cam.matrix), 2) + 0.0  # + 0.0: no "-0.00" for a rounding error
         lines.append(
             f"camera {cam.id}: {cam.width}×{cam.height} px at ({c[0]:.2f}, {c[1]:.2f}, "
-            f"{c[2]:.2f}) m, sees {100 * ground_coverage(cam, g):.0f}% of the ground"
+            f"{c[2]:.2f}) m, sees {share_text(ground_coverage(cam, g))} of the ground"
         )
     for a in site.antennas:
         lines.append(
@@ -203,9 +214,9 @@ def plot_site(site: Site, path: str | Path, *, dpi: int = 120) -> Path:
             color = f"C{k}"
             seen = feet_in_image(cam, lattice).reshape(FX.shape).astype(float)
             ax.contourf(fx, fy, seen, levels=[0.5, 1.5], colors=[color], alpha=0.2)
-            share = 100 * float(feet_in_image(cam, grid.points)[inside].mean())
+            share = share_text(float(feet_in_image(cam, grid.points)[inside].mean()))
             ax.plot(c[0], c[1], marker="s", color=color, ms=9,
-                    label=f"camera {cam.id} (sees {share:.0f}% of the ground)")  # fmt: skip
+                    label=f"camera {cam.id} (sees {share} of the ground)")  # fmt: skip
             fwd = cam.matrix[2, :3] / np.linalg.norm(cam.matrix[2, :3])
             if np.hypot(fwd[0], fwd[1]) > 1e-6:
                 d = fwd[:2] / np.hypot(fwd[0], fwd[1])
