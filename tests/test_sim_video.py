@@ -127,8 +127,9 @@ def test_cli_writes_the_video_beside_an_unchanged_recording(
     assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (160, 120)
     cap.release()
     bad = tmp_path / "bad"
-    assert main([*common, "-o", str(bad), "--video", str(video), "--video-scale", "0"]) == 2
-    assert "--video-scale" in capsys.readouterr().err and not bad.exists()
+    other = tmp_path / "other.avi"  # (the existing video would be refused without --force)
+    assert main([*common, "-o", str(bad), "--video", str(other), "--video-scale", "0"]) == 2
+    assert "--video-scale" in capsys.readouterr().err and not bad.exists() and not other.exists()
 
 
 def _kept(frames: Iterator[VideoFrame], keep: list[VideoFrame]) -> Iterator[VideoFrame]:

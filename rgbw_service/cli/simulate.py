@@ -39,7 +39,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--force",
         action="store_true",
-        help="replace the recording in a non-empty -o directory (only a recording's files)",
+        help="replace the recording in a non-empty -o directory (only a recording's files) "
+        "and an existing --video file",
     )
     p.add_argument(
         "--people",
@@ -167,6 +168,8 @@ def check_paths(args: argparse.Namespace, site: Site | None) -> list[Path]:
     blocker = _first_non_directory(video.parent)
     if blocker is not None:
         raise InputError(f"--video {video}: {blocker} is a file, not a directory")
+    if video.exists() and not video_here and not args.force:  # in -o, check_output did this
+        raise InputError(f"--video {video}: the file exists; pass --force to replace it")
     if args.video_scale is not None and args.video_scale < 1:
         raise InputError(f"--video-scale: expected a positive integer, got {args.video_scale}")
     if args.video_lead_in is not None and args.video_lead_in < 0:

@@ -3,7 +3,8 @@
 The top-level fields are the knobs of ``rgbw simulate``; the three parameter blocks
 (:class:`CrowdParams`, :class:`ForegroundParams`, :class:`RadioParams`) hold the model
 constants. A block left out is filled from the preset (``indoor`` or ``outdoor``), so a config
-always carries every value it was simulated with; ``meta.json`` records it whole.
+always carries every value it was simulated with; ``meta.json`` records only the user-facing
+settings (``sim.scene.META_FIELDS``), never the blocks.
 Every value and the reason for it is documented in ``docs/simulator.md``.
 """
 
@@ -20,7 +21,11 @@ EPOCH_MS = 1_700_000_000_000
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    # revalidate_instances: a block made with ``model_copy(update=...)`` (which validates
+    # nothing) is checked when passed in, so a misspelt or out-of-range value is refused
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, revalidate_instances="always"
+    )
 
 
 class CrowdParams(_Frozen):
@@ -213,7 +218,8 @@ class SimConfig(_Frozen):
     seconds, fps : duration and camera frame rate.
     seed : seed of every random draw.
     calibration : the labelled-data session of §3: one person with a phone walking the whole
-        area (``people`` and ``w_fraction`` are then ignored).
+        area (``people`` and ``w_fraction`` are then ignored, but still written to
+        ``meta.json``; ``rgbw simulate --calibration`` refuses them).
     crowd, foreground, radio : model parameters; left out, they are the preset's.
     """
 
