@@ -113,7 +113,10 @@ def run(args: argparse.Namespace) -> int:
     check_recording(rec)
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, lambda *_: stop.set())
+        # Ctrl-C or SIGTERM ends the replay at once (also in a long gap between two records:
+        # the schedule waits on ``stop``) and it still prints its summary
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
     conf = build_config(settings_from_args(args))
     first = first_record(rec, outputs=args.outputs)
     with open_session(conf) as session, ZenohPublisher(session) as pub:
@@ -136,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
                 loop=args.loop,
                 offset_ms=offset,
                 outputs=args.outputs,
+                sleep=stop.wait,
                 should_stop=stop.is_set,
             )
         )

@@ -2,10 +2,12 @@
 
 Record k (capture time t_k) is published at ``start + (t_k − t_0) / speed`` of the wall clock.
 Payloads are ``pack(payload)`` of the recorded maps, so the first pass is byte for byte what was
-recorded. With ``offset_ms`` every ``t`` is shifted by that much (:func:`retime_offset` makes the
-first record "now", so that latency measurements make sense); with ``loop`` pass n shifts
-times by n × the recording's span (plus one frame period), so that a live fuser sees time
-moving forward.
+recorded. With ``offset_ms`` every time of a payload (``t``, and the ``published`` of recorded
+outputs) is shifted by that much (:func:`retime_offset` makes the first record "now", so that
+latency measurements make sense); with ``loop`` pass n shifts times by n × (the recording's span
++ :data:`LOOP_GAP_MS`), so that a live fuser sees time moving forward, and is published on the
+same schedule (its record k at ``start + (t_k + shift − t_0) / speed``), so that capture time
+keeps pace with the wall clock however many passes run.
 
 Only the inputs are published by default: the outputs of rgbw-serve that ``rgbw record
 --outputs`` wrote (``keys.is_output``) are skipped and counted (``skipped_outputs``), so that a
@@ -25,6 +27,10 @@ from rgbw_service.recording.reader import Recording
 from rgbw_service.transport.publisher import Publisher
 from rgbw_service.wire import keys
 from rgbw_service.wire.codec import pack
+
+LOOP_GAP_MS = 67
+"""Between the last record of a pass and the first of the next, ms of capture time (one frame
+period at 15 fps)."""
 
 
 @dataclass
@@ -73,7 +79,7 @@ def replay(
     outputs: bool = False,
     max_passes: int | None = None,
     clock: Callable[[], float] = time.monotonic,
-    sleep: Callable[[float], None] = time.sleep,
+    sleep: Callable[[float], object] = time.sleep,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> ReplayStats:
     """Publish ``rec`` through ``publisher``; see the module docstring.
@@ -91,21 +97,24 @@ def replay(
     t0 = first[1]
     span = 0
     offset = int(offset_ms)
+    start = clock()
     while True:
-        start = clock()
+        shift = offset - int(offset_ms)  # of this pass, ms: 0 in the first
         last_t = t0
         for key, t, payload in _records(rec):
             if not outputs and keys.is_output(key):
                 stats.skipped_outputs += 1
                 continue
-            due = start + (t - t0) / 1000.0 / speed
+            due = start + (t + shift - t0) / 1000.0 / speed
             wait = due - clock()
             if wait > 0 and speed != float("inf"):
                 sleep(wait)
+                if should_stop():  # stopped while waiting (``sleep`` may be a stop event's wait)
+                    return stats
             else:
                 stats.late_ms_max = max(stats.late_ms_max, -wait * 1000.0)
             if offset:
-                payload = {**payload, "t": t + offset}
+                payload = _shifted(payload, offset)
             publisher.put(key, pack(payload))
             stats.published += 1
             last_t = t
@@ -115,4 +124,14 @@ def replay(
         span = max(span, last_t - t0)
         if not loop or (max_passes is not None and stats.passes >= max_passes):
             return stats
-        offset += span + 67
+        offset += span + LOOP_GAP_MS
+
+
+def _shifted(payload: dict[str, Any], offset: int) -> dict[str, Any]:
+    """``payload`` with its times moved by ``offset`` ms: ``t``, and an output's ``published``
+    (so that a consumer's lag ``published − t`` stays what was recorded)."""
+    out = {**payload, "t": payload["t"] + offset}
+    published = payload.get("published")
+    if isinstance(published, int) and not isinstance(published, bool):
+        out["published"] = published + offset
+    return out
