@@ -9,35 +9,24 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import httpx
 import pytest
+from bridge_process import serve_argv
 
-from rgbw_service.site.default import default_site
 from rgbw_service.transport import free_port
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_stops_the_bridge_with_exit_0(tmp_path: Path, sig: signal.Signals) -> None:
-    site = tmp_path / "site.json"
-    site.write_text(default_site().to_json())
-    tokens = tmp_path / "tokens.json"
-    subprocess.run(
-        [sys.executable, "-m", "phone_bridge.cli", "token", "add", "--tokens", str(tokens),
-         "--name", "t", "--site", "lab"],
-        check=True, capture_output=True,
-    )  # fmt: skip
     port = free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "phone_bridge.cli", "serve", "--site", str(site), "--tokens",
-         str(tokens), "--host", "127.0.0.1", "--port", str(port), "--no-multicast-scouting",
-         "--listen", f"tcp/127.0.0.1:{free_port()}"],
+        serve_argv(tmp_path, port),
         stderr=subprocess.PIPE,
         text=True,
-    )  # fmt: skip
+    )
     try:
         deadline = time.monotonic() + 20
         answer = None

@@ -5,14 +5,13 @@ from __future__ import annotations
 import shutil
 import ssl
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import httpx
 import pytest
+from bridge_process import serve_argv
 
-from rgbw_service.site.default import default_site
 from rgbw_service.transport import free_port
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
@@ -26,22 +25,11 @@ def test_https_with_a_certificate(tmp_path: Path) -> None:
          "-keyout", str(key), "-out", str(cert)],
         check=True, capture_output=True,
     )  # fmt: skip
-    site = tmp_path / "site.json"
-    site.write_text(default_site().to_json())
-    tokens = tmp_path / "tokens.json"
-    subprocess.run(
-        [sys.executable, "-m", "phone_bridge.cli", "token", "add", "--tokens", str(tokens),
-         "--name", "t", "--site", "lab"],
-        check=True, capture_output=True,
-    )  # fmt: skip
     port = free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "phone_bridge.cli", "serve", "--site", str(site), "--tokens",
-         str(tokens), "--host", "127.0.0.1", "--port", str(port), "--tls-cert", str(cert),
-         "--tls-key", str(key), "--no-multicast-scouting",
-         "--listen", f"tcp/127.0.0.1:{free_port()}"],
+        serve_argv(tmp_path, port, "--tls-cert", str(cert), "--tls-key", str(key)),
         stderr=subprocess.PIPE,
-    )  # fmt: skip
+    )
     try:
         url = f"https://127.0.0.1:{port}/v1/health"
         deadline = time.monotonic() + 20

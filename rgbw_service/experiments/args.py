@@ -6,12 +6,62 @@ it got; the command then exits with code 2.
 
 from __future__ import annotations
 
+import argparse
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from rgbw_service.errors import InputError
 from rgbw_service.jsonout import json_safe as json_safe
+
+
+def add_scene_arguments(
+    p: argparse.ArgumentParser,
+    *,
+    people: int,
+    seconds: float,
+    seeds: Sequence[int],
+    calibration_seconds: float,
+) -> None:
+    """The flags of the crowd sessions and the calibration walk that table1/2, fig2/7/8
+    simulate (table3 has its own: one calibration walk per seed)."""
+    p.add_argument(
+        "--preset",
+        choices=("indoor", "outdoor"),
+        default="indoor",
+        help="simulator preset (default: %(default)s)",
+    )
+    p.add_argument(
+        "--people",
+        type=int,
+        default=people,
+        help="people in each crowd session (default: %(default)s)",
+    )
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=seconds,
+        help="length of each crowd session, s (default: %(default)g)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=list(seeds),
+        help=f"crowd seeds (default: {' '.join(map(str, seeds))})",
+    )
+    p.add_argument(
+        "--calibration-seconds",
+        type=float,
+        default=calibration_seconds,
+        help="length of the calibration walk the model is fitted on, s (default: %(default)g)",
+    )
+    p.add_argument(
+        "--calibration-seed",
+        type=int,
+        default=2,
+        help="seed of the calibration walk, not one of --seeds (default: %(default)s)",
+    )
 
 
 def check_sim(config: Mapping[str, Any], flags: Mapping[str, str]) -> None:

@@ -27,6 +27,7 @@ from rgbw_service.cli import plugins
 from rgbw_service.cli.progress import Progress
 from rgbw_service.evaluation import iter_frames, match_frame, paired_truth
 from rgbw_service.experiments.args import (
+    add_scene_arguments,
     check_calibration_seed,
     check_calibration_walk,
     check_distinct,
@@ -82,45 +83,11 @@ HALF_M = 0.5
 
 
 def add_common(p: argparse.ArgumentParser, *, people: int = 12) -> None:
-    p.add_argument(
-        "--preset",
-        choices=("indoor", "outdoor"),
-        default="indoor",
-        help="simulator preset (default: %(default)s)",
-    )
-    p.add_argument(
-        "--people",
-        type=int,
-        default=people,
-        help="people in each crowd session (default: %(default)s)",
-    )
-    p.add_argument(
-        "--seconds",
-        type=float,
-        default=20.0,
-        help="length of each crowd session, s (default: %(default)g)",
-    )
-    p.add_argument(
-        "--seeds",
-        type=int,
-        nargs="+",
-        default=[31, 32, 33],
-        help="crowd seeds (default: 31 32 33)",
+    add_scene_arguments(
+        p, people=people, seconds=20.0, seeds=(31, 32, 33), calibration_seconds=300.0
     )
     p.add_argument(
         "--stride", type=int, default=5, help="score every k-th frame (default: %(default)s)"
-    )
-    p.add_argument(
-        "--calibration-seconds",
-        type=float,
-        default=300.0,
-        help="length of the calibration walk the model is fitted on, s (default: %(default)g)",
-    )
-    p.add_argument(
-        "--calibration-seed",
-        type=int,
-        default=2,
-        help="seed of the calibration walk, not one of --seeds (default: %(default)s)",
     )
     p.add_argument("--workdir", type=Path, default=None, help="cache of recordings and model")
     p.add_argument("--json", action="store_true", help="print the numbers as JSON")

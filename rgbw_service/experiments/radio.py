@@ -17,6 +17,7 @@ from typing import Any
 
 from rgbw_service.cli import plugins
 from rgbw_service.experiments.args import (
+    add_scene_arguments,
     check_calibration_walk,
     check_distinct,
     check_plot,
@@ -45,40 +46,7 @@ class Setup:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--preset",
-        choices=("indoor", "outdoor"),
-        default="indoor",
-        help="simulator preset (default: %(default)s)",
-    )
-    p.add_argument(
-        "--people", type=int, default=10, help="people in each crowd session (default: %(default)s)"
-    )
-    p.add_argument(
-        "--seconds",
-        type=float,
-        default=60.0,
-        help="length of each crowd session, s (default: %(default)g)",
-    )
-    p.add_argument(
-        "--seeds",
-        type=int,
-        nargs="+",
-        default=[21, 22, 23],
-        help="crowd seeds (default: 21 22 23)",
-    )
-    p.add_argument(
-        "--calibration-seconds",
-        type=float,
-        default=600.0,
-        help="length of the calibration walk the model is fitted on, s (default: %(default)g)",
-    )
-    p.add_argument(
-        "--calibration-seed",
-        type=int,
-        default=2,
-        help="seed of the calibration walk, not one of --seeds (default: %(default)s)",
-    )
+    add_scene_arguments(p, people=10, seconds=60.0, seeds=(21, 22, 23), calibration_seconds=600.0)
     p.add_argument("--no-grid", dest="grid", action="store_false", help="fixed SVM C and γ")
     p.add_argument("--workdir", type=Path, default=None, help="cache of recordings and model")
     p.add_argument("--plot", type=Path, default=None, help="draw the figure to this file")
