@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 import threading
 import time
@@ -23,6 +22,7 @@ from typing import Any
 
 import zenoh
 
+from rgbw_service.cli.signals import stop_on_signals
 from rgbw_service.errors import InputError
 from rgbw_service.recording.reader import Recording
 from rgbw_service.serve.replay import ReplayStats, first_record, replay, retime_offset
@@ -111,15 +111,16 @@ def run(args: argparse.Namespace) -> int:
     check_arguments(args)
     rec = Recording(args.recording)
     check_recording(rec)
+    # Ctrl-C or SIGTERM ends the replay at once (also in a long gap between two records: the
+    # schedule waits on ``stop``) and it still prints its summary
     stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        # Ctrl-C or SIGTERM ends the replay at once (also in a long gap between two records:
-        # the schedule waits on ``stop``) and it still prints its summary
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
     conf = build_config(settings_from_args(args))
     first = first_record(rec, outputs=args.outputs)
-    with open_session(conf) as session, ZenohPublisher(session) as pub:
+    with (
+        stop_on_signals(stop),
+        open_session(conf) as session,
+        ZenohPublisher(session) as pub,
+    ):
         if first is not None and args.wait_subscribers > 0:
             found = wait_for_subscribers(session, first[0], args.wait_subscribers, stop)
             if not found and not stop.is_set():

@@ -10,10 +10,10 @@ its configuration listens on.
 from __future__ import annotations
 
 import argparse
-import signal
 import threading
 from typing import Any
 
+from rgbw_service.cli.signals import stop_on_signals
 from rgbw_service.errors import InputError
 from rgbw_service.transport.zenoh_config import (
     ZenohSettings,
@@ -68,10 +68,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         conf.insert_json5("scouting/multicast/enabled", "false")
     listening = endpoints_of(conf, "listen")
     stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, lambda *_: stop.set())
-        signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    with open_session(conf) as session:
+    with stop_on_signals(stop), open_session(conf) as session:
         shown = ", ".join(listening) or "no endpoint"
         print(f"rgbw router {session.zid()} listening on {shown}", flush=True)
         stop.wait()

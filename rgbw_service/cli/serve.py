@@ -7,7 +7,6 @@ import gc
 import logging
 import math
 import os
-import signal
 import socket
 import sys
 import tempfile
@@ -16,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from rgbw_service.cli.signals import stop_on_signals
 from rgbw_service.errors import InputError, RgbwError, SiteError
 from rgbw_service.methods import registry
 from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper, warm_up
@@ -208,10 +208,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     conf = build_config(settings_from_args(args))
     ident = args.ident or f"{socket.gethostname().split('.')[0]}-{os.getpid()}"
     stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
-    with open_session(conf) as session:
+    with stop_on_signals(stop), open_session(conf) as session:
         publisher = ZenohPublisher(session)
         service = build_service(args, publisher)
         warn_of_other_daemons(session, service.site.site, ident)
