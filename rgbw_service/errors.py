@@ -57,3 +57,9 @@ def format_validation_error(exc: ValidationError, *, source: str) -> str:
         else:
             lines.append(f"{source}: {path}: {msg} (got {shown})")
     return "\n".join(lines)
+
+
+def error_lines(prog: str, exc: BaseException) -> list[str]:
+    """What a command prints for a user error: ``prog: error: …``, one line per problem (an
+    error that lists several problems has one line each, every one prefixed)."""
+    return [f"{prog}: error: {line}" for line in str(exc).splitlines() or [""]]

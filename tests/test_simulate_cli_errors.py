@@ -118,3 +118,32 @@ def test_an_old_recording_is_replaced_only_with_force(
     err = _fails(["--seed", "3", "-o", str(out), "--force"], capsys)
     assert "notes.txt" in err and "video.avi" in err
     assert (out / "notes.txt").exists()
+
+
+def test_every_bad_flag_is_reported_each_on_its_own_prefixed_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "rec"
+    argv = ["simulate", "--people", "0", "--seconds", "0", "--fps", "-1", "-o", str(out)]
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert [line.split(":")[1] for line in lines] == [" error"] * 3, lines
+    flags = [line.removeprefix("rgbw simulate: error: ").split(":")[0] for line in lines]
+    assert flags == ["--people", "--seconds", "--fps"]
+    assert "(got 0)" in lines[0] and "(got -1.0)" in lines[2]
+    assert not out.exists()
+
+
+def test_a_site_file_with_two_problems_gives_two_prefixed_lines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = json.loads(default_site().to_json())
+    data["ground"]["step"] = -1
+    data["cameras"][0]["width"] = 0
+    path = tmp_path / "site.json"
+    path.write_text(json.dumps(data))
+    assert main(["site", "show", str(path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 2
+    assert lines[0].startswith(f"rgbw site show: error: {path}: ground.step: ")
+    assert lines[1].startswith(f"rgbw site show: error: {path}: cameras.0.width: ")

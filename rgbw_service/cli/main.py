@@ -14,7 +14,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from rgbw_service.errors import RgbwError
+from rgbw_service.errors import RgbwError, error_lines
 
 # Order is the order of `rgbw --help`.
 COMMANDS: tuple[str, ...] = (
@@ -93,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         code: int = args.func(args)
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
     except RgbwError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+        print(*error_lines(prog, exc), sep="\n", file=sys.stderr)
         return 2
     except BrokenPipeError:
         return broken_pipe()

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rgbw_service.cli.signals import stop_on_signals
-from rgbw_service.errors import InputError, RgbwError, SiteError
+from rgbw_service.errors import InputError, RgbwError, SiteError, error_lines
 from rgbw_service.methods import registry
 from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper, warm_up
 from rgbw_service.serve.node import ROLE, ServeNode
@@ -253,7 +253,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return run(args)
     except RgbwError as exc:
-        print(f"rgbw-serve: error: {exc}", file=sys.stderr)
+        print(*error_lines("rgbw-serve", exc), sep="\n", file=sys.stderr)
         return 2
 
 

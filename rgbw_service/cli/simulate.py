@@ -213,11 +213,13 @@ def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimC
     try:
         return SimConfig(**fields)
     except ValidationError as exc:
-        err = exc.errors(include_url=False)[0]
-        name = str(err["loc"][0]) if err["loc"] else "config"
-        flag = "--" + name.replace("_", "-")
-        msg = err["msg"].removeprefix("Value error, ")
-        raise InputError(f"{flag}: {msg[0].lower() + msg[1:]} (got {err.get('input')!r})") from None
+        lines = []
+        for err in exc.errors(include_url=False):  # every bad flag, one line each
+            name = str(err["loc"][0]) if err["loc"] else "config"
+            flag = "--" + name.replace("_", "-")
+            msg = err["msg"].removeprefix("Value error, ")
+            lines.append(f"{flag}: {msg[0].lower() + msg[1:]} (got {err.get('input')!r})")
+        raise InputError("\n".join(lines)) from None
 
 
 def _interrupted(what: str) -> int:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rgbw_service.errors import InputError, RgbwError
+from rgbw_service.errors import InputError, RgbwError, error_lines
 from rgbw_service.radio.pathloss import closed_form_radius
 from rgbw_service.recording.reader import Recording, TruthRow
 from rgbw_service.site.model import Site
@@ -217,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             stats = recording_statistics(d)
         except RgbwError as exc:  # a bad recording: one line, exit 2, as the rgbw commands do
-            print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+            print(*error_lines(parser.prog, exc), sep="\n", file=sys.stderr)
             return 2
         print(f"== {d}")
         print(stats.table())
