@@ -20,6 +20,7 @@ from rgbw_service.evaluation.runner import RecordingScan, evaluate, scan_recordi
 from rgbw_service.methods import registry
 from rgbw_service.radio.trilateration import MIN_ANTENNAS
 from rgbw_service.recording.reader import Recording, TruthFrame
+from rgbw_service.recording.writer import SITE
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
 
 # Flags of the localization task only (given with --task identity, they are refused).
@@ -146,6 +147,18 @@ def _scan(rec: Recording) -> RecordingScan:
     return scan
 
 
+def _warn_unknown_cameras(rec: Recording, scan: RecordingScan) -> None:
+    """Frames of a camera that ``site.json`` does not list are scored by no task: say so."""
+    for camera, n in sorted(scan.unknown_cameras.items()):
+        print(
+            f"rgbw eval: warning: {rec.directory}: {n} frames of camera {camera!r}, which "
+            f"{SITE} does not list (cameras: "
+            f"{', '.join(c.id for c in rec.site.cameras)}): not scored "
+            "(left out: unknown_camera_frames)",
+            file=sys.stderr,
+        )
+
+
 def _warn_without_rss(rec: Recording, args: argparse.Namespace, scan: RecordingScan) -> None:
     """A method that uses W, on a recording without RSS, is scored without it: say so."""
     family = "identity" if args.task == "identity" else registry.get(args.method).family
@@ -161,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
     _check_args(args)
     rec = Recording(args.recording)
     scan = _scan(rec)
+    _warn_unknown_cameras(rec, scan)
     _warn_without_rss(rec, args, scan)
     if args.task == "identity":
         return _run_identity(rec, args, scan)

@@ -3,19 +3,21 @@
 SIGINT or SIGTERM stops the recording cleanly (every record received is written). An existing
 non-empty ``-o`` directory is refused unless ``--force``, which replaces a recording
 there (its known files are removed once the session is open) but refuses a directory holding
-anything else (:func:`~rgbw_service.recording.output.check_output`).
+anything else (:func:`~rgbw_service.recording.output.check_output`). At the end it prints
+``wrote N records; late L, invalid I, future F``: the messages left out, by reason
+(:mod:`rgbw_service.serve.record`).
 """
 
 from __future__ import annotations
 
 import argparse
 import queue
-import signal
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
+from rgbw_service.cli.signals import stop_on_signals
 from rgbw_service.errors import InputError
 from rgbw_service.recording.output import check_output
 from rgbw_service.serve.record import Recorder
@@ -66,18 +68,15 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     site = load_site(args.site)
     stale = check_output(args.output, force=args.force)  # before any session
     conf = build_config(settings_from_args(args))
+    # SIGTERM too (kill, a service manager): stopping writes the reorder buffer and closes the
+    # file; dying on it would lose the last records and leave a truncated tail
     stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        # SIGTERM too (kill, a service manager): stopping writes the reorder buffer and closes
-        # the file; dying on it would lose the last records and leave a truncated tail
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
     inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
     exprs = list(keys.inputs_all(site.site))
     if args.outputs:
         exprs += [keys.occupancy(site.site), f"{keys.ROOT}/{site.site}/identity/*"]
     # the session first: one that cannot open leaves no directory or empty recording in -o
-    with open_session(conf) as session:
+    with stop_on_signals(stop), open_session(conf) as session:
         try:
             for path in stale:  # the old recording's files, now that recording can start
                 path.unlink()
@@ -108,5 +107,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
                     break
             rec.close()
     c = rec.counters
-    print(f"wrote {c['written']} records; late {c['late']}, invalid {c['invalid']}")
+    print(
+        f"wrote {c['written']} records; late {c['late']}, invalid {c['invalid']}, "
+        f"future {c['future']}"
+    )
     return 0

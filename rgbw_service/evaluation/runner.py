@@ -77,6 +77,8 @@ class RecordingScan:
     frames: int
     left_out: Counter[str]
     samples: int = 0  # RSS samples, of any device
+    # frames of cameras that are not in the site (scored by no task), by camera id
+    unknown_cameras: Counter[str] = field(default_factory=Counter)
 
 
 def scan_recording(
@@ -85,8 +87,10 @@ def scan_recording(
     """Count the frames of one camera (the site's first by default), the RSS samples, and what
     is left out, by reason: the RSS readings the radio pipeline leaves out (unknown antenna,
     NaN, out of range: the keys ``rgbw calibrate`` prints,
-    :func:`~rgbw_service.radio.samples.clean_sample`) and ``duplicate_frames``, frames of the
-    camera repeated at the same time (:func:`iter_frames` uses each once).
+    :func:`~rgbw_service.radio.samples.clean_sample`), ``duplicate_frames``, frames of the
+    camera repeated at the same time (:func:`iter_frames` uses each once), and
+    ``unknown_camera_frames``, frames of a camera the site does not list (no task can score
+    them: the site has no calibration for it), also counted by camera in ``unknown_cameras``.
 
     A quick pass (no localization): it also stops at a malformed record (RecordingError)
     before any long work. With ``truth``, it reads ``truth.csv`` along and stops (RecordingError
@@ -95,6 +99,7 @@ def scan_recording(
     not when the camera has no frame at all: ``frames`` is 0 then, for the caller to refuse).
     """
     cam = recording.site.camera(camera).id
+    known = {c.id for c in recording.site.cameras}
     antennas = recording.site.antenna_ids
     scan = RecordingScan(0, Counter[str]())
     rows = recording.truth_frames() if truth else None
@@ -121,6 +126,9 @@ def scan_recording(
                     pending = next(rows, None)
             except RecordingError as exc:
                 truth_error, rows, pending = exc, None, None
+        elif isinstance(msg, FgFrame) and msg.camera not in known:
+            scan.unknown_cameras[msg.camera] += 1
+            scan.left_out["unknown_camera_frames"] += 1
     if truth_error is not None:
         raise truth_error
     if pending is not None and scan.frames:  # rows after the last frame (none: the caller says)

@@ -10,6 +10,20 @@ and an input (foreground or RSS) that fails :func:`~rgbw_service.recording.reade
 (its key, layout, or a mask of another size than the site's camera). Recorded outputs are checked
 for ``t`` only, as readers do.
 
+**Clocks.** The buffer is flushed up to the newest capture time taken in, less ``reorder_ms``.
+A message stamped more than ``skew_ms`` (the live fuser's
+:data:`~rgbw_service.stream.fuser.DEFAULT_SKEW_MS`, 10 s) after the recorder's clock is counted
+as ``future``, logged (the first of each key) and not written: one publisher whose clock is an
+hour ahead would otherwise move that horizon an hour on, so that every other message was written
+at once in arrival order and any slightly out-of-order one was dropped as late (and a recording
+in capture-time order cannot hold it without an hour-long gap either; the live fuser drops such
+samples too, ``future_rss``). The recorder's clock is the wall clock, or, when the messages taken
+in run ahead of it (``rgbw replay --retime --speed`` X > 1), the newest capture time taken in
+plus the wall-clock time since it arrived; once that is more than ``skew_ms`` ahead of the
+wall clock (only a replay faster than real time runs so), nothing is taken as ``future``: a
+jump on is a pause of the replay. So past times (a replay with the recorded times) and capture
+time running faster than the wall clock are recorded as before.
+
 The recording directory is guarded by :mod:`rgbw_service.recording.output`.
 """
 
@@ -17,33 +31,72 @@ from __future__ import annotations
 
 import heapq
 import logging
+import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 from rgbw_service.errors import InputError, PayloadError
 from rgbw_service.recording.reader import check_input
 from rgbw_service.recording.writer import RecordingWriter
 from rgbw_service.site.model import Site
+from rgbw_service.stream.fuser import DEFAULT_SKEW_MS
 from rgbw_service.wire import keys
 from rgbw_service.wire.codec import unpack
 
 log = logging.getLogger(__name__)
 
+_LOGGED_KEYS = 100
+"""Keys whose first ``future`` message is logged (the others are only counted), so that a
+gateway ahead hearing many devices does not grow the set without bound."""
+
+
+def wall_ms() -> int:
+    """The wall clock, UNIX ms (the recorder's default clock)."""
+    return time.time_ns() // 1_000_000
+
 
 class Recorder:
-    """Reorder and write bus messages into a recording directory (no truth file)."""
+    """Reorder and write bus messages into a recording directory (no truth file).
 
-    def __init__(self, directory: str | Path, site: Site, *, reorder_ms: int = 2000) -> None:
+    ``skew_ms`` is how far ahead of the recorder's clock a capture time may be (see the module
+    docstring); ``clock`` gives the wall clock, UNIX ms (injectable for tests).
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        site: Site,
+        *,
+        reorder_ms: int = 2000,
+        skew_ms: int = DEFAULT_SKEW_MS,
+        clock: Callable[[], int] = wall_ms,
+    ) -> None:
         if reorder_ms < 0:
             raise InputError(f"reorder_ms: expected 0 or more ms, got {reorder_ms}")
+        if skew_ms <= 0:
+            raise InputError(f"skew_ms: expected a positive number of ms, got {skew_ms}")
         self.site = site
         self.writer = RecordingWriter(directory, site, truth=False)
         self.reorder_ms = reorder_ms
+        self.skew_ms = skew_ms
+        self.clock = clock
         self.counters: Counter[str] = Counter()
         self._heap: list[tuple[int, int, str, bytes]] = []
         self._seq = 0
         self._written_t: int | None = None
         self._newest_t: int | None = None
+        self._newest_at = 0  # the clock when the message at ``_newest_t`` arrived, ms
+        self._future_keys: set[str] = set()  # keys whose first future message was logged
+
+    def _now_ms(self, wall: int | None = None) -> int:
+        """The recorder's clock, UNIX ms: the wall clock (``wall``, else :attr:`clock`), or the
+        capture time the newest message taken in implies now when messages run ahead of it (a
+        replay faster than real time)."""
+        now = self.clock() if wall is None else wall
+        if self._newest_t is None:
+            return now
+        return max(now, self._newest_t + now - self._newest_at)
 
     def add(self, key: str, payload: bytes) -> None:
         try:
@@ -65,9 +118,29 @@ class Recorder:
                 "not recorded: %s at t=%d is older than the written t=%d", key, t, self._written_t
             )
             return
+        wall = self.clock()
+        now = self._now_ms(wall)
+        # capture time already more than skew_ms ahead of the wall clock (only a replay faster
+        # than real time runs so): the wall clock says nothing of a clock, and a jump on is a
+        # pause of the replay
+        if t > now + self.skew_ms and now - wall <= self.skew_ms:
+            self.counters["future"] += 1
+            # one line per key (the first _LOGGED_KEYS keys), not one per message
+            if key not in self._future_keys and len(self._future_keys) < _LOGGED_KEYS:
+                self._future_keys.add(key)
+                log.warning(
+                    "not recorded: %s at t=%d is %d ms ahead of the recorder's clock (more than "
+                    "%d ms: a clock ahead); further ones of this key are only counted",
+                    key,
+                    t,
+                    t - now,
+                    self.skew_ms,
+                )
+            return
         self._seq += 1
         heapq.heappush(self._heap, (t, self._seq, key, payload))
-        self._newest_t = t if self._newest_t is None else max(self._newest_t, t)
+        if self._newest_t is None or t >= self._newest_t:
+            self._newest_t, self._newest_at = t, wall
         self._flush(self._newest_t - self.reorder_ms)
 
     def _flush(self, upto: float) -> None:
