@@ -6,18 +6,23 @@ in the same millisecond as the previous one gets the next millisecond: ``rgbw-se
 frame whose camera and ``t`` it has seen as a duplicate). ``max_fps`` paces a file (its frames
 wait for the reader), while a live source is read at its own pace and the frames that come
 before the next is due are skipped (counted in ``skipped``): a stream read more slowly than it
-sends queues its frames, which would get ever staler. When the stream drops (a read fails on a
-live source) or cannot be opened, the agent releases it and reconnects with exponential
-back-off (logged). A file source ends the run at its end (or starts again with ``loop``). The
-first frame of every opened source is checked (:meth:`ForegroundExtractor.check_frame`):
-frames that cannot give the site's mask (another aspect ratio, not an 8-bit image) end the run
-with an :class:`InputError`, as that will not get better by itself. Back-off and rate-limit
-waits end at once when the agent is stopped. Counters: ``captured``, ``published``, ``failed``
-(publish errors and unreadable frames), ``learning`` (frames used only to learn the
-background), ``skipped`` (frames of a live source over ``max_fps``), ``reconnects``,
-``open_failures``, and, with a publisher that knows (Zenoh), ``unmatched``: published masks
-that no subscriber matched (no router, no ``rgbw-serve``), which reach no one; the agent logs
-when that starts and when subscribers are back.
+sends queues its frames, which would get ever staler. A live source of
+:func:`~rgbw_service.camera.source.open_source` is a
+:class:`~rgbw_service.camera.source.NewestFrameReader`, with or without ``max_fps``: the loop
+takes its newest frame, stamped when the reader got it, and the frames that came while the loop
+was busy are counted in ``skipped`` too. When the stream drops (a read fails on a live source)
+or cannot be opened, the agent releases it and reconnects with exponential back-off (logged). A
+file source ends the run at its end (or starts again with ``loop``). The first frame of every
+opened source is checked (:meth:`ForegroundExtractor.check_frame`): frames that cannot give the
+site's mask (another aspect ratio, not an 8-bit image) end the run with an :class:`InputError`,
+as that will not get better by itself; frames smaller than the mask (scaled up, so blurred) are
+logged once per frame size and shown in the status (``frame_size``, ``upscaled``). Back-off and
+rate-limit waits end at once when the agent is stopped. Counters: ``captured``, ``published``,
+``failed`` (publish errors and unreadable frames), ``learning`` (frames used only to learn the
+background), ``skipped`` (frames of a live source over ``max_fps``, or that came while the loop
+was busy), ``reconnects``, ``open_failures``, and, with a publisher that knows (Zenoh),
+``unmatched``: published masks that no subscriber matched (no router, no ``rgbw-serve``), which
+reach no one; the agent logs when that starts and when subscribers are back.
 """
 
 from __future__ import annotations
@@ -29,7 +34,12 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from rgbw_service.camera.source import FrameSource, RateLimiter, SourceFactory
+from rgbw_service.camera.source import (
+    FrameSource,
+    NewestFrameReader,
+    RateLimiter,
+    SourceFactory,
+)
 from rgbw_service.camera.subtract import ForegroundExtractor
 from rgbw_service.errors import InputError
 from rgbw_service.site.model import Site
@@ -62,7 +72,8 @@ class CameraAgent:
     backoff_s : (first, maximum) reconnect delays, seconds
     loop : start a file again at its end
     clock_ms, sleep : injectable wall clock (UNIX ms) and sleep, for tests (default sleep:
-        a wait on :attr:`stop_event`, so that a stop ends a back-off at once)
+        a wait on :attr:`stop_event`, so that a stop ends a back-off at once); the frames of a
+        :class:`~rgbw_service.camera.source.NewestFrameReader` carry the reader's stamps
     """
 
     def __init__(
@@ -102,6 +113,7 @@ class CameraAgent:
         self._first_put: float | None = None  # time.monotonic() of the first publish
         self._last_t: int | None = None  # the last published mask's t
         self._down = False  # the source dropped (or cannot be opened again) since its last frame
+        self._frame_size: tuple[int, int] | None = None  # (w, h) of the source's frames
         self._lock = threading.Lock()
         self.stop_event = threading.Event()
         self.sleep: Callable[[float], object] = self.stop_event.wait if sleep is None else sleep
@@ -119,7 +131,31 @@ class CameraAgent:
             health = "no source"
         elif self._down:
             health = "source down"
-        return {"counters": c, "health": health, "camera": self.camera.id}
+        status: dict[str, Any] = {"counters": c, "health": health, "camera": self.camera.id}
+        if self._frame_size is not None:
+            status["frame_size"] = list(self._frame_size)
+            status["upscaled"] = self._upscaled(self._frame_size)
+        return status
+
+    def _upscaled(self, size: tuple[int, int]) -> bool:
+        """Whether frames of ``size`` (w, h) are smaller than the camera's mask."""
+        return size[0] < self.camera.width or size[1] < self.camera.height
+
+    def _note_frame_size(self, size: tuple[int, int]) -> None:
+        """Remember the source's frame size; warn when it is new and smaller than the mask."""
+        if size != self._frame_size and self._upscaled(size):
+            log.warning(
+                "camera %s: the source's frames are %d×%d, smaller than the site's %d×%d "
+                "mask: they are scaled up, so the masks are blurred; set the source to "
+                "%d×%d or more",
+                self.camera.id,
+                *size,
+                self.camera.width,
+                self.camera.height,
+                self.camera.width,
+                self.camera.height,
+            )
+        self._frame_size = size
 
     def _open(self) -> FrameSource | None:
         try:
@@ -187,6 +223,12 @@ class CameraAgent:
                 break
             frame = source.read()
             t = self.clock_ms()
+            if isinstance(source, NewestFrameReader):  # stamped when it came, not now
+                t = source.stamp_ms if source.stamp_ms is not None else t
+                dropped = source.take_dropped()
+                if dropped:
+                    with self._lock:
+                        self.counters["skipped"] += dropped
             if frame is None:
                 live = source.is_live
                 source.release()
@@ -210,6 +252,7 @@ class CameraAgent:
                 except InputError as exc:
                     source.release()
                     raise InputError(f"--source: camera {self.camera.id}: {exc}") from None
+                self._note_frame_size((frame.shape[1], frame.shape[0]))
             delay = self.backoff_s[0]
             self._down = False
             if source.is_live and not limiter.due():

@@ -1,7 +1,15 @@
-"""Frame sources for the camera agent: a video file, an RTSP/HTTP stream or a local device."""
+"""Frame sources for the camera agent: a video file, an RTSP/HTTP stream or a local device.
+
+A live source is read by :class:`NewestFrameReader`, a thread of its own that reads it as fast
+as it sends and keeps only the newest frame: read more slowly than it sends, a stream queues
+its frames in OpenCV's (FFmpeg's) buffer, and each would be older than the last. A file is read
+frame by frame, as it is replayed.
+"""
 
 from __future__ import annotations
 
+import logging
+import threading
 import time
 from collections.abc import Callable
 from typing import Protocol
@@ -10,6 +18,8 @@ import cv2
 import numpy as np
 
 from rgbw_service.errors import InputError
+
+log = logging.getLogger(__name__)
 
 
 class FrameSource(Protocol):
@@ -62,11 +72,98 @@ class OpenCVSource:
         self._cap.release()
 
 
+RELEASE_WAIT_S = 2.0
+"""How long :meth:`NewestFrameReader.release` waits for its thread, s: a thread still in a read
+then (a stalled stream) releases the source itself when the read returns."""
+
+
+def wall_ms() -> int:
+    """The wall clock, UNIX ms."""
+    return time.time_ns() // 1_000_000
+
+
+class NewestFrameReader:
+    """A live source read by a thread of its own, as fast as it sends; :meth:`read` returns the
+    newest frame not returned yet (waiting for one if there is none) and None once the source
+    failed and its last frame was returned.
+
+    A frame that a newer one replaced before it was read is counted (:meth:`take_dropped`);
+    :attr:`stamp_ms` is the wall clock right after the source gave the frame that :meth:`read`
+    returned last, so a frame taken late is stamped when it came, not when it was taken.
+
+    Parameters
+    ----------
+    source : the live source (released by the thread when it ends)
+    clock_ms : wall clock, UNIX ms (injectable for tests)
+    """
+
+    def __init__(self, source: FrameSource, *, clock_ms: Callable[[], int] = wall_ms) -> None:
+        self.source = source
+        self.fps: float | None = getattr(source, "fps", None)
+        self.stamp_ms: int | None = None
+        self._clock_ms = clock_ms
+        self._cond = threading.Condition()
+        self._frame: np.ndarray | None = None  # the newest frame not returned yet
+        self._frame_ms = 0
+        self._dropped = 0
+        self._ended = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._pump, name="rgbw-camera-reader", daemon=True)
+        self._thread.start()
+
+    @property
+    def is_live(self) -> bool:
+        return True
+
+    def _pump(self) -> None:
+        try:
+            while not self._stop.is_set():
+                frame = self.source.read()
+                t = self._clock_ms()
+                if frame is None:
+                    break
+                with self._cond:
+                    if self._frame is not None:
+                        self._dropped += 1
+                    self._frame, self._frame_ms = frame, t
+                    self._cond.notify_all()
+        except Exception as exc:  # an OpenCV error on a read: the stream dropped
+            log.warning("reading %s failed: %s", getattr(self.source, "spec", "the source"), exc)
+        finally:
+            with self._cond:
+                self._ended = True
+                self._cond.notify_all()
+            self.source.release()
+
+    def read(self) -> np.ndarray | None:
+        with self._cond:
+            while self._frame is None and not self._ended:
+                self._cond.wait()
+            frame, self._frame = self._frame, None
+            if frame is not None:
+                self.stamp_ms = self._frame_ms
+            return frame
+
+    def take_dropped(self) -> int:
+        """The frames replaced by newer ones, unread, since the last call."""
+        with self._cond:
+            n, self._dropped = self._dropped, 0
+            return n
+
+    def release(self) -> None:
+        """Stop the thread (it releases the source) and wait for it a while."""
+        self._stop.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(RELEASE_WAIT_S)
+
+
 SourceFactory = Callable[[], FrameSource]
 
 
 def open_source(spec: str) -> FrameSource:
-    return OpenCVSource(spec)
+    """An :class:`OpenCVSource` on ``spec``; a live one read by a :class:`NewestFrameReader`."""
+    source = OpenCVSource(spec)
+    return NewestFrameReader(source) if source.is_live else source
 
 
 class RateLimiter:

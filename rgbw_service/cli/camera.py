@@ -10,15 +10,16 @@ learning (a file no longer than ``--learning-frames``), the command says so on s
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
 from rgbw_service.camera.agent import CameraAgent
 from rgbw_service.camera.source import is_live_spec, open_source
 from rgbw_service.camera.subtract import ForegroundExtractor
+from rgbw_service.cli.signals import stop_on_signals
 from rgbw_service.errors import InputError, SiteError
 from rgbw_service.site.model import load_site
 from rgbw_service.transport.presence import Presence
@@ -132,15 +133,15 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
                 agent.stop_event.set()
 
             threading.Thread(target=relay, daemon=True).start()
-        elif threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                signal.signal(sig, lambda *_: agent.stop_event.set())
-        with Presence(
-            session,
-            site=site.site,
-            role="camera",
-            ident=args.ident or cam.id,
-            snapshot=agent.snapshot,
+        with (
+            stop_on_signals(agent.stop_event) if stop is None else nullcontext(),
+            Presence(
+                session,
+                site=site.site,
+                role="camera",
+                ident=args.ident or cam.id,
+                snapshot=agent.snapshot,
+            ),
         ):
             counters = agent.run()
         publisher.close()
