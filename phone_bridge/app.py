@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Path, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse, Response
@@ -30,7 +30,14 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from phone_bridge.bridge import UNLINKED_RETRY_S, Bridge, RefusalError
 from phone_bridge.clock import Clock, SystemClock
 from phone_bridge.ingest import Counters
-from phone_bridge.schemas import Accepted, ErrorBody, GatewayBatch, Health, PhoneBatch
+from phone_bridge.schemas import (
+    CHUNK_PATTERN,
+    Accepted,
+    ErrorBody,
+    GatewayBatch,
+    Health,
+    PhoneBatch,
+)
 from phone_bridge.settings import BridgeSettings
 from phone_bridge.tokens import TokenStore
 from rgbw_service.site import Site
@@ -127,6 +134,22 @@ _INTERNAL_DOC: dict[int | str, dict[str, Any]] = {
 }
 
 
+def _id_param(what: str) -> Any:
+    """A path id, a key-expression chunk: declared in the OpenAPI file only (``pattern`` in
+    ``json_schema_extra`` is not validated by FastAPI), so the bridge's own checks, in their
+    documented order and shape, still answer a bad one (401 before 422 ``path.device``)."""
+    return Path(
+        description=f"{what} (a key-expression chunk: ASCII letters, digits, '_.:-', not "
+        "starting with '.', ':' or '-')",
+        json_schema_extra={"pattern": CHUNK_PATTERN},
+    )
+
+
+_Site = Annotated[str, _id_param("the site id, of the site file")]
+_Device = Annotated[str, _id_param("the phone's id")]
+_Antenna = Annotated[str, _id_param("the gateway antenna's id, of the site file")]
+
+
 def create_app(
     *,
     site: Site,
@@ -197,7 +220,7 @@ def create_app(
         openapi_extra=_body_doc(PhoneBatch),
         summary="Post a batch of one phone's RSS samples",
     )
-    async def post_phone(request: Request, site: str, device: str) -> JSONResponse:
+    async def post_phone(request: Request, site: _Site, device: _Device) -> JSONResponse:
         return await bridge.phone(request, site, device)
 
     @app.post(
@@ -208,7 +231,7 @@ def create_app(
         openapi_extra=_body_doc(GatewayBatch),
         summary="Post a batch of one gateway antenna's readings",
     )
-    async def post_gateway(request: Request, site: str, antenna: str) -> JSONResponse:
+    async def post_gateway(request: Request, site: _Site, antenna: _Antenna) -> JSONResponse:
         return await bridge.gateway(request, site, antenna)
 
     @app.get(
@@ -234,6 +257,10 @@ def create_app(
                 [(PhoneBatch, "validation"), (GatewayBatch, "validation")],
                 ref_template="#/components/schemas/{model}",
             )
+            # the batch limit is a setting (413 beyond it): the served document states this
+            # bridge's, docs/phone_bridge.openapi.json the default
+            for name, items in (("PhoneBatch", "samples"), ("GatewayBatch", "readings")):
+                defs["$defs"][name]["properties"][items]["maxItems"] = bridge.settings.max_samples
             comps = doc.setdefault("components", {})
             comps.setdefault("schemas", {}).update(defs["$defs"])
             comps["securitySchemes"] = {

@@ -5,9 +5,9 @@
 :mod:`phone_bridge.app`): bearer token (401), the token's rate (429), the token's sites (403),
 the site (404), the path ids (422, or 404 for an unknown gateway antenna), the Zenoh link (503:
 the session reaches no router or peer, so nothing published would be received),
-``Content-Type`` (415), body size (413), JSON (400), the envelope (422), batch size (413), the
-source's rate (429). Then each sample is checked on its own (:mod:`phone_bridge.ingest`) and the
-good ones are published.
+``Content-Type`` (415), body size (413), JSON (400; also a key repeated in one object), the
+envelope (422), batch size (413), the source's rate (429). Then each sample is checked on its
+own (:mod:`phone_bridge.ingest`) and the good ones are published.
 
 Publishing runs in a worker thread (the Zenoh publisher may wait under congestion rather than
 drop); the answer is sent once every accepted sample has been handed to the publisher. The
@@ -43,6 +43,30 @@ _REALM = 'Bearer realm="phone-bridge"'
 UNLINKED_RETRY_S = 5
 """``Retry-After`` of a 503 while the Zenoh session reaches no router or peer (a client
 session reconnects within seconds of its router coming back)."""
+
+
+class _DuplicateKeyError(ValueError):
+    """A JSON object of the body names one key twice (``json`` would keep the last value)."""
+
+    def __init__(self, key: str) -> None:
+        super().__init__(key)
+        self.key = key
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``object_pairs_hook`` of the body's JSON reader: an object, refusing a repeated key.
+
+    RFC 8259 leaves a repeated name to the reader; Python's keeps the last value, so a phone's
+    ``{"device": "a", "device": "b"}`` would lose a value without a word.
+    """
+    obj = dict(pairs)
+    if len(obj) != len(pairs):  # rare: find the first repeated key only then
+        seen: set[str] = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise _DuplicateKeyError(key)
+            seen.add(key)
+    return obj
 
 
 class RefusalError(Exception):
@@ -220,7 +244,15 @@ class Bridge:
                 400, "body", f"not JSON: not UTF-8 ({exc.reason} at byte {exc.start})"
             ) from None
         try:
-            return json.loads(text)
+            return json.loads(text, object_pairs_hook=_unique_keys)
+        except _DuplicateKeyError as exc:
+            shown = exc.key if len(exc.key) <= 40 else exc.key[:37] + "..."
+            raise RefusalError(
+                400,
+                "body",
+                f"duplicate key {shown!r} in one JSON object: expected each key once, got it "
+                "twice (only one of the values could be kept)",
+            ) from None
         except ValueError as exc:  # JSONDecodeError
             raise RefusalError(400, "body", f"not JSON: {exc}") from None
         except RecursionError:

@@ -14,7 +14,7 @@ from pydantic import ValidationError
 from phone_bridge.settings import BridgeSettings
 from phone_bridge.tokens import TokenStore, add_token, read_token_file, remove_token
 from rgbw_service.cli.main import broken_pipe
-from rgbw_service.errors import InputError, RgbwError, format_validation_error
+from rgbw_service.errors import InputError, RgbwError, error_lines, format_validation_error
 from rgbw_service.site import load_site
 from rgbw_service.transport import add_zenoh_arguments, settings_from_args
 
@@ -153,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         code: int = ns.func(ns)
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
     except RgbwError as exc:
-        print(f"phone-bridge {ns.command}: error: {exc}", file=sys.stderr)
+        print(*error_lines(f"phone-bridge {ns.command}", exc), sep="\n", file=sys.stderr)
         return 2
     except BrokenPipeError:
         return broken_pipe()

@@ -4,7 +4,8 @@ The offset of a source (a phone, or a gateway that stamps its readings) is
 ``o = server receive time − source time``. Each batch gives one observation: with the optional
 ``sent`` field (the client's clock when it sent the request), ``o = t_recv − sent``; without
 it, ``o = t_recv − max(t)`` over the batch's samples (their age adds to it). The estimate is the
-median of the last ``window`` observations, robust to a few slow requests. See
+median of the last ``window`` observations, robust to a few slow requests; one observation
+beyond correction is kept only when the one before it was too (:class:`OffsetEstimator`). See
 :class:`ClockPolicy` for what is done with it.
 """
 
@@ -58,31 +59,55 @@ class FakeClock:
         self.mono += seconds
 
 
-class OffsetEstimator:
-    """Median of the last ``window`` offset observations of each source (bounded LRU of sources)."""
+class _Source:
+    """One source's kept observations, and whether its newest one was beyond ``outlier_ms``."""
 
-    def __init__(self, *, window: int, max_sources: int) -> None:
+    __slots__ = ("last_out", "obs")
+
+    def __init__(self, window: int) -> None:
+        self.obs: deque[int] = deque(maxlen=window)
+        self.last_out = False
+
+
+class OffsetEstimator:
+    """Median of the last ``window`` offset observations of each source (bounded LRU of sources).
+
+    With ``outlier_ms``, an observation beyond ±``outlier_ms`` (a clock the policy would not
+    correct) is kept only when the source's previous one was beyond too: one absurd request (a
+    clock a day off once, ``sent: 0``) is judged with the recent ones but leaves the estimate as
+    it was (it would otherwise be half of a new source's median of two and get its next, good
+    request rejected too), while a clock that stays off takes the estimate over as before.
+    """
+
+    def __init__(self, *, window: int, max_sources: int, outlier_ms: int | None = None) -> None:
         self._window = window
         self._max_sources = max_sources
-        self._obs: OrderedDict[str, deque[int]] = OrderedDict()
+        self._outlier_ms = outlier_ms
+        self._obs: OrderedDict[str, _Source] = OrderedDict()
 
     def observe(self, source: str, offset_ms: int) -> int:
-        """Record one observation and return the source's current estimate (ms)."""
-        q = self._obs.get(source)
-        if q is None:
-            q = deque(maxlen=self._window)
-            self._obs[source] = q
+        """Take one observation and return the source's estimate with it (ms)."""
+        src = self._obs.get(source)
+        if src is None:
+            src = _Source(self._window)
+            self._obs[source] = src
             if len(self._obs) > self._max_sources:
                 self._obs.popitem(last=False)
         else:
             self._obs.move_to_end(source)
-        q.append(int(offset_ms))
-        return round(statistics.median(q))
+        offset_ms = int(offset_ms)
+        out = self._outlier_ms is not None and abs(offset_ms) > self._outlier_ms
+        after_out, src.last_out = src.last_out, out
+        if out and not after_out:
+            recent = list(src.obs)[1:] if len(src.obs) == self._window else list(src.obs)
+            return round(statistics.median([*recent, offset_ms]))
+        src.obs.append(offset_ms)
+        return round(statistics.median(src.obs))
 
     def estimate(self, source: str) -> int | None:
-        """The current estimate, or None for a source never seen."""
-        q = self._obs.get(source)
-        return None if q is None else round(statistics.median(q))
+        """The current estimate, or None for a source without a kept observation."""
+        src = self._obs.get(source)
+        return None if src is None or not src.obs else round(statistics.median(src.obs))
 
 
 @dataclass(frozen=True)

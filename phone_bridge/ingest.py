@@ -10,7 +10,8 @@ Rules (``docs/phone_bridge.md``):
   sample is still published with its good readings; a sample left without any is not.
 - The source's clock offset is estimated (:mod:`phone_bridge.clock`) and the timestamps are
   shifted by it when it is a small skew; a timestamp still too far from the server clock, or a
-  clock too far off, rejects the sample as ``samples.3.t``.
+  clock too far off, rejects the sample as ``samples.3.t``. A request whose own offset is beyond
+  ``max_clock_skew_ms`` enters the estimate only when the source's previous one was beyond too.
 - A gateway reading becomes a one-antenna sample of its device; its problems are listed as
   ``readings.3.t``, ``readings.3.device``, ``readings.3.rss``.
 """
@@ -147,7 +148,9 @@ class Ingest:
         self.settings = settings
         self.antennas = frozenset(site.antenna_ids)
         self.offsets = OffsetEstimator(
-            window=settings.clock_window, max_sources=settings.max_tracked_sources
+            window=settings.clock_window,
+            max_sources=settings.max_tracked_sources,
+            outlier_ms=settings.max_clock_skew_ms,
         )
         self.policy = ClockPolicy(
             tolerance_ms=settings.clock_tolerance_ms,

@@ -8,11 +8,17 @@ the batch.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from rgbw_service.wire.codec import T_MAX
+from rgbw_service.wire.codec import RSS_MAX_DBM, RSS_MIN_DBM, T_MAX
+
+CHUNK_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.:\-]*$"
+"""A key-expression chunk (``rgbw_service.wire.keys.is_chunk``), as a JSON Schema pattern: the
+ids of sites, antennas and devices."""
+
+_Dbm = Annotated[float, Field(ge=RSS_MIN_DBM, le=RSS_MAX_DBM)]
 
 _T = (
     "capture time, UNIX milliseconds (an int64), by the clock of the device (phone or gateway) "
@@ -32,9 +38,11 @@ class PhoneSample(_Model):
     """One sample of a phone: the RSS of every antenna it heard at ``t``."""
 
     t: int = Field(ge=0, le=T_MAX, description=_T, examples=[1735732800123])
-    rss: dict[str, float] = Field(
+    rss: dict[str, _Dbm] = Field(
         min_length=1,
-        description="antenna id (of the site file) → RSS in dBm, in [−120, 0]",
+        json_schema_extra={"propertyNames": {"pattern": CHUNK_PATTERN}},
+        description="antenna id (of the site file) → RSS in dBm, in [−120, 0] (a bad reading "
+        "is rejected, the sample published with the others)",
         examples=[{"A1": -61.5, "A2": -70.0}],
     )
 
@@ -51,11 +59,13 @@ class GatewayReading(_Model):
 
     t: int = Field(ge=0, le=T_MAX, description=_T, examples=[1735732800123])
     device: str = Field(
-        pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.:\-]*$",
+        pattern=CHUNK_PATTERN,
         description="the phone's id (a key-expression chunk: letters, digits, '_.:-')",
         examples=["phone-7f3a"],
     )
-    rss: float = Field(description="RSS in dBm, in [−120, 0]", examples=[-68.0])
+    rss: float = Field(
+        ge=RSS_MIN_DBM, le=RSS_MAX_DBM, description="RSS in dBm, in [−120, 0]", examples=[-68.0]
+    )
 
 
 class GatewayBatch(_Model):
