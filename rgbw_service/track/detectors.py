@@ -84,6 +84,8 @@ def check_detector(detector: str) -> None:
     if is_noisy_truth(detector):
         noisy_truth(detector)
     elif detector not in registry.available():
+        if registry.failed_plugins():  # its error names the plugin that may have provided it
+            registry.get(detector, flag="--detector")
         known = ", ".join(registry.available())
         raise InputError(
             f"--detector: unknown method {detector!r} (known: {known}, {NOISY_TRUTH}[:SD:MISS])"
