@@ -262,7 +262,7 @@ def test_table1_json_has_no_nan(
         lambda *a, **k: {"chance": {**row, "family": "diagnostic"}},
     )
     p = argparse.ArgumentParser()
-    localization.add_common(p)
+    localization._add_table1(p)  # table1's parser
     args = p.parse_args(["--json", "--workdir", str(tmp_path)])
     assert localization.run_table1(args) == 0
 

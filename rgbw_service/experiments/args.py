@@ -90,6 +90,31 @@ def check_distinct(flag: str, values: Sequence[Any]) -> None:
         raise InputError(f"{flag}: expected distinct values, got {sorted(set(seen))} twice")
 
 
+def check_methods(flag: str, names: Sequence[str], *, rows: Sequence[str] = ()) -> None:
+    """Refuse a localization method the registry does not know (a plugin's included), one given
+    twice, or one that is already among the experiment's own ``rows``."""
+    from rgbw_service.methods import registry
+
+    check_distinct(flag, names)
+    for name in names:
+        registry.get(name, flag=flag)
+        if name in rows:
+            raise InputError(f"{flag}: {name!r} is already one of this experiment's methods")
+
+
+def add_extra_methods(p: argparse.ArgumentParser) -> None:
+    """``--extra-methods``: more registered methods (e.g. a plugin's) scored beside the
+    experiment's own."""
+    p.add_argument(
+        "--extra-methods",
+        nargs="+",
+        default=[],
+        metavar="NAME",
+        help="more localization methods to score beside the paper's (any name rgbw eval "
+        "--method knows, a plugin's included; docs/localization.md)",
+    )
+
+
 def check_positive_int(flag: str, value: int) -> None:
     if value < 1:
         raise InputError(f"{flag}: expected an integer ≥ 1, got {value}")

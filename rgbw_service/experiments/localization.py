@@ -25,48 +25,28 @@ import numpy as np
 
 from rgbw_service.cli import plugins
 from rgbw_service.cli.progress import Progress
+from rgbw_service.errors import InputError
 from rgbw_service.evaluation import iter_frames, match_frame, paired_truth
 from rgbw_service.experiments.args import (
+    add_extra_methods,
     add_scene_arguments,
     check_calibration_seed,
     check_calibration_walk,
     check_distinct,
+    check_methods,
     check_plot,
     check_positive_int,
     check_sim,
     json_safe,
 )
+from rgbw_service.experiments.paper import PAPER_TABLE1, PAPER_TABLE2
 from rgbw_service.localize.localizer import SparseLocalizer
 from rgbw_service.methods.base import Localizer
 from rgbw_service.methods.registry import available
 from rgbw_service.recording.reader import Recording
 
-PAPER_TABLE1: dict[str, tuple[float, float]] = {
-    "o-lasso": (45.6, 60.1),
-    "scoop": (43.4, 43.2),
-    "asp": (43.4, 39.2),
-    "trilateration": (27.2, 6.1),
-    "fingerprinting": (27.0, 9.2),
-    "ring-only": (40.5, 61.7),
-    "rgbw-asp": (43.4, 26.6),
-    "cascade": (69.5, 72.7),
-    "cascade-device": (69.5, 72.7),
-    "rgbw-complete": (69.5, 72.7),
-}
-"""Table 1 of the paper: method → (recall %, precision %). ``cascade`` is Algorithm 1 on the
-summed ring image, as in the paper; ``cascade-device`` (one ring block per device) and
-``rgbw-complete`` (RGB first, then one unit per unresolved device), both beyond the paper,
-are shown against the same paper row."""
 CHANCE = "chance"
 """The diagnostic row of Table 1 (module text): not a method, it is given the true count."""
-PAPER_TABLE2: dict[float, tuple[float, float]] = {
-    1.0: (82.0, 98.1),
-    0.8: (78.0, 98.0),
-    0.6: (77.0, 99.0),
-    0.4: (75.0, 98.6),
-    0.2: (71.0, 94.5),
-    0.0: (74.0, 96.0),
-}
 TABLE1_METHODS = tuple(PAPER_TABLE1)
 FIG7_METHODS = (
     "o-lasso",
@@ -185,7 +165,7 @@ def evaluate_methods(
     with Progress(frames * len(methods), label) as prog:
         for name in methods:
             if name not in reg and name != CHANCE:
-                continue
+                raise InputError(f"unknown localization method {name!r}")
             tot = np.zeros(4, dtype=np.int64)
             for i, rec in enumerate(recs):
                 if name == CHANCE:
@@ -240,12 +220,14 @@ def _workdir(args: argparse.Namespace) -> tuple[Path, tempfile.TemporaryDirector
 
 
 def run_table1(args: argparse.Namespace) -> int:
+    check_methods("--extra-methods", args.extra_methods, rows=(*TABLE1_METHODS, CHANCE))
     check_args(args, people=[args.people])
     wd, tmp = _workdir(args)
     try:
         model = calibration_model(args, wd)
         recs = [crowd(args, wd, s) for s in args.seeds]
-        res = evaluate_methods(recs, model, (*TABLE1_METHODS, CHANCE), args.stride, "table1")
+        methods = (*TABLE1_METHODS, *args.extra_methods, CHANCE)
+        res = evaluate_methods(recs, model, methods, args.stride, "table1")
     finally:
         if tmp is not None:
             tmp.cleanup()
@@ -277,6 +259,7 @@ def run_table1(args: argparse.Namespace) -> int:
 
 def run_table2(args: argparse.Namespace) -> int:
     check_distinct("--fractions", args.fractions)
+    check_methods("--methods", args.methods)
     check_args(args, people=[args.people], w_fractions=args.fractions)
     wd, tmp = _workdir(args)
     rows = []
@@ -319,6 +302,7 @@ def run_table2(args: argparse.Namespace) -> int:
 
 def run_fig7(args: argparse.Namespace) -> int:
     check_distinct("--counts", args.counts)
+    check_methods("--extra-methods", args.extra_methods, rows=FIG7_METHODS)
     check_args(args, people=args.counts, people_flag="--counts")
     wd, tmp = _workdir(args)
     points: dict[str, list[dict[str, float]]] = {}
@@ -326,7 +310,8 @@ def run_fig7(args: argparse.Namespace) -> int:
         model = calibration_model(args, wd)
         for n in args.counts:
             recs = [crowd(args, wd, s, people=n) for s in args.seeds]
-            res = evaluate_methods(recs, model, FIG7_METHODS, args.stride, f"fig7 {n} people")
+            methods = (*FIG7_METHODS, *args.extra_methods)
+            res = evaluate_methods(recs, model, methods, args.stride, f"fig7 {n} people")
             for k, v in res.items():
                 points.setdefault(k, []).append({"people": n, **v})
     finally:
@@ -390,9 +375,10 @@ def _add_table2(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--methods",
         nargs="+",
-        choices=("cascade", "cascade-device", "rgbw-complete"),
         default=["cascade", "rgbw-complete"],
-        help="RGB-W methods to sweep",
+        metavar="NAME",
+        help="methods to sweep (default: cascade rgbw-complete; the paper's Table 2 is its "
+        "cascade; any name rgbw eval --method knows, e.g. cascade-device or a plugin's)",
     )
 
 
@@ -406,10 +392,18 @@ def _add_fig7(p: argparse.ArgumentParser) -> None:
         help="crowd sizes, one column each (default: 2 4 6 8 10 12)",
     )
     p.add_argument("--plot", type=Path, default=None, help="draw the figure to this file")
+    add_extra_methods(p)
+
+
+def _add_table1(p: argparse.ArgumentParser) -> None:
+    add_common(p)
+    add_extra_methods(p)
 
 
 plugins.experiment(
-    plugins.Entry("table1", "Table 1: recall and precision of every method", add_common, run_table1)
+    plugins.Entry(
+        "table1", "Table 1: recall and precision of every method", _add_table1, run_table1
+    )
 )
 plugins.experiment(
     plugins.Entry(
