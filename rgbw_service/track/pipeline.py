@@ -47,6 +47,8 @@ class TrackerConfig:
     confirmed_first : assign detections to the confirmed tracks before the tentative ones
         (``GatedHungarianAssociator``); on by default, off in ``LOCALIZER_TRACKING`` (with a
         localizer's detections it tracked fewer people, see there)
+    error_floor : sd of the position error the filter's covariance misses, m; it widens
+        ``error_m`` only (``Tracker``; ``docs/tracking.md``, "Error radius")
     """
 
     q: float = 1.0
@@ -55,6 +57,7 @@ class TrackerConfig:
     min_hits: int = 3
     max_coast_ms: int = 1500
     confirmed_first: bool = True
+    error_floor: float = 0.0
 
     def __post_init__(self) -> None:
         self.build()  # the roles refuse impossible values (InputError naming the field)
@@ -75,17 +78,21 @@ class TrackerConfig:
             ),
             initiator=MOfNInitiator(min_hits=self.min_hits),
             deleter=CoastingDeleter(max_coast_ms=self.max_coast_ms),
+            error_floor=self.error_floor,
         )
 
 
 CLEAN_TRACKING = TrackerConfig()
 """For detections within ≈ 0.1 m (noisy truth): the tracker's defaults."""
-LOCALIZER_TRACKING = TrackerConfig(q=0.5, r=0.35, confirmed_first=False)
+LOCALIZER_TRACKING = TrackerConfig(q=0.5, r=0.35, confirmed_first=False, error_floor=0.3)
 """For a real localizer's detections (errors ≈ 0.3–0.5 m; tuned on seeds 500–501). Joint
 assignment, not confirmed-first: with the cascade's detections confirmed-first left the
 identity accuracy as it was (tuning seeds 500–503: 17.3 % against 17.2 %) but tracked fewer
 people (carriers tracked 80.3 % against 86.0 %; ``make demo``, seed 7: tracked recall 75.4 %
-against 84.5 %), because a newcomer's first detections go to a neighbour's confirmed track."""
+against 84.5 %), because a newcomer's first detections go to a neighbour's confirmed track.
+The error floor of 0.3 m (chosen on seeds 500–503, cascade and rgbw-complete, for 95 % of the
+records matched to a person within ``error_m``) makes ``error_m`` a 95 % radius: without it,
+59 % of the cascade's matched records on the held-out seeds were within it."""
 
 CLEAN_IDENTITY = TemporalParams(confidence_temperature=0.125)
 """``temporal`` parameters for clean tracks (noisy truth): the defaults, with the confidence

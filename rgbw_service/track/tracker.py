@@ -28,7 +28,7 @@ from rgbw_service.track.base import (
     TrackStatus,
     Updater,
 )
-from rgbw_service.track.checks import integer
+from rgbw_service.track.checks import integer, non_negative
 from rgbw_service.track.deleter import CoastingDeleter
 from rgbw_service.track.initiator import MOfNInitiator
 from rgbw_service.track.predictor import ConstantVelocityPredictor
@@ -54,8 +54,9 @@ class TrackState:
     detected : whether a detection was assigned at this frame (else the track coasts)
     confidence : a score in [0, 1] that the track follows a real, visible person: the
         exponentially weighted share of recent frames with a detection
-    error_m : radius of the 95 % position ellipse's circumscribed circle,
-        √(χ²₂,₀.₉₅ · λ_max(cov)), metres
+    error_m : radius of the circle that holds the person with 95 % probability while the
+        track follows one: √(χ²₂,₀.₉₅ · (λ_max(cov) + f²)), f the tracker's ``error_floor``
+        (``docs/tracking.md``, "Error radius"), metres
     """
 
     t: int
@@ -78,6 +79,10 @@ class Tracker:
         velocity Kalman, position update, gated Hungarian, 3-hit confirmation, 1.5 s coasting)
     segmenter : the tracklet segmenter (default :class:`TrackletSegmenter`)
     quality_decay : weight of the past in the confidence's running mean, in [0, 1)
+    error_floor : sd per axis of the position error that ``cov`` does not hold, metres (≥ 0):
+        a localizer's error is correlated from frame to frame and tracks take a neighbour's
+        detections, which the filter's white-noise model does not hold. Added as f² I to
+        ``cov`` for ``error_m`` only: positions, ids and ``cov`` are the same for every value
     """
 
     def __init__(
@@ -90,6 +95,7 @@ class Tracker:
         deleter: Deleter | None = None,
         segmenter: TrackletSegmenter | None = None,
         quality_decay: float = 0.9,
+        error_floor: float = 0.0,
     ) -> None:
         if not 0.0 <= quality_decay < 1.0:
             raise InputError(f"quality_decay: expected a value in [0, 1), got {quality_decay}")
@@ -102,6 +108,7 @@ class Tracker:
         self.deleter: Deleter = deleter or CoastingDeleter()
         self.segmenter = segmenter or TrackletSegmenter()
         self.quality_decay = float(quality_decay)
+        self.error_floor = non_negative("error_floor", error_floor, unit=" (an sd in metres)")
         self.tracks: list[Track] = []
         self.events = TrackletEvents()
         self._t: int | None = None
@@ -195,6 +202,7 @@ class Tracker:
         cov = np.array([tr.state.cov[:2, :2] for tr in tracks])
         # one stacked eigen-decomposition (the same bits as one by one)
         lam = np.linalg.eigvalsh(cov)[:, -1].tolist()
+        floor = self.error_floor**2
         return [
             TrackState(
                 t=tr.state.t,
@@ -205,7 +213,7 @@ class Tracker:
                 cov=cov[i],
                 detected=tr.id in hit,
                 confidence=float(tr.quality),
-                error_m=float(np.sqrt(CHI2_2DOF_95 * max(lam[i], 0.0))),
+                error_m=float(np.sqrt(CHI2_2DOF_95 * (max(lam[i], 0.0) + floor))),
             )
             for i, tr in enumerate(tracks)
         ]
