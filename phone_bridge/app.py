@@ -25,6 +25,7 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 from pydantic.json_schema import models_json_schema
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from phone_bridge.bridge import UNLINKED_RETRY_S, Bridge, RefusalError
@@ -61,7 +62,9 @@ class _Accounting:
     """ASGI middleware: counts every HTTP response, answers an unexpected exception with 500.
 
     It sits inside Starlette's ``ServerErrorMiddleware``, so no exception reaches that one's
-    plain-text 500; the traceback is logged here instead.
+    plain-text 500; the traceback is logged here instead (never sent). A client that went away
+    before its body was read is no internal error: nothing is answered, counted or logged above
+    debug level.
     """
 
     def __init__(self, app: ASGIApp, counters: Counters) -> None:
@@ -82,6 +85,8 @@ class _Accounting:
 
         try:
             await self.app(scope, receive, send_status)
+        except ClientDisconnect:  # the client went away mid-body (a phone left the wifi)
+            log.debug("client went away during %s %s", scope["method"], scope["path"])
         except Exception:
             log.exception("internal error answering %s %s", scope["method"], scope["path"])
             if status is None:  # else the answer has begun: it can only be cut short
@@ -216,7 +221,7 @@ def create_app(
         "/v1/sites/{site}/phones/{device:path}/rss",
         status_code=202,
         response_model=None,
-        responses={**accepted_doc, **_error_doc(400, 401, 403, 404, 413, 415, 422, 429)},
+        responses={**accepted_doc, **_error_doc(400, 401, 403, 404, 408, 413, 415, 422, 429)},
         openapi_extra=_body_doc(PhoneBatch),
         summary="Post a batch of one phone's RSS samples",
     )
@@ -227,7 +232,7 @@ def create_app(
         "/v1/sites/{site}/gateways/{antenna:path}/rss",
         status_code=202,
         response_model=None,
-        responses={**accepted_doc, **_error_doc(400, 401, 403, 404, 413, 415, 422, 429)},
+        responses={**accepted_doc, **_error_doc(400, 401, 403, 404, 408, 413, 415, 422, 429)},
         openapi_extra=_body_doc(GatewayBatch),
         summary="Post a batch of one gateway antenna's readings",
     )

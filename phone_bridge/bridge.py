@@ -5,9 +5,9 @@
 :mod:`phone_bridge.app`): bearer token (401), the token's rate (429), the token's sites (403),
 the site (404), the path ids (422, or 404 for an unknown gateway antenna), the Zenoh link (503:
 the session reaches no router or peer, so nothing published would be received),
-``Content-Type`` (415), body size (413), JSON (400; also a key repeated in one object), the
-envelope (422), batch size (413), the source's rate (429). Then each sample is checked on its
-own (:mod:`phone_bridge.ingest`) and the good ones are published.
+``Content-Type`` (415), body size (413) and time (408), JSON (400; also a key repeated in one
+object), the envelope (422), batch size (413), the source's rate (429). Then each sample is
+checked on its own (:mod:`phone_bridge.ingest`) and the good ones are published.
 
 Publishing runs in a worker thread (the Zenoh publisher may wait under congestion rather than
 drop); the answer is sent once every accepted sample has been handed to the publisher. The
@@ -43,6 +43,11 @@ _REALM = 'Bearer realm="phone-bridge"'
 UNLINKED_RETRY_S = 5
 """``Retry-After`` of a 503 while the Zenoh session reaches no router or peer (a client
 session reconnects within seconds of its router coming back)."""
+
+VERIFY_RATE = 1.0
+VERIFY_BURST = 10.0
+"""Secrets not yet verified that are checked (one scrypt each) per second per token id, and at
+once: a correct one is checked once per process, so only wrong ones meet the limit."""
 
 
 class _DuplicateKeyError(ValueError):
@@ -128,6 +133,9 @@ class Bridge:
         self.gateway_limits = RateLimiter(
             rate=settings.gateway_rate, burst=settings.gateway_burst, max_keys=n
         )
+        self.verify_limits = RateLimiter(
+            rate=VERIFY_RATE, burst=VERIFY_BURST, max_keys=max(1, len(tokens))
+        )
         self.started = time.monotonic()
         self._verifying: dict[str, asyncio.Lock] = {}
 
@@ -156,9 +164,10 @@ class Bridge:
             # the cache instead of each paying tens of milliseconds of CPU
             lock = self._verifying.setdefault(entry.id, asyncio.Lock())
             async with lock:
-                ok = self.tokens.is_cached(entry, parsed[1]) or await run_in_threadpool(
-                    self.tokens.verify, entry, parsed[1]
-                )
+                ok = self.tokens.is_cached(entry, parsed[1])
+                if not ok:
+                    self._charge_verification(entry.id)
+                    ok = await run_in_threadpool(self.tokens.verify, entry, parsed[1])
             if not ok:
                 raise RefusalError(
                     401,
@@ -187,6 +196,24 @@ class Bridge:
                 404, "path.site", f"this bridge serves site {self.site.site!r}, not {site!r}"
             )
         return entry
+
+    def _charge_verification(self, ident: str) -> None:
+        """Refuse (429) one more scrypt for token ``ident`` beyond :data:`VERIFY_RATE`.
+
+        The token id is public, the secret is not: without this, anyone who saw an id could
+        make the bridge run one scrypt (tens of ms, 16 MiB) per request with a wrong secret,
+        and the requests queued behind them would hold every connection.
+        """
+        wait = self.verify_limits.acquire(ident, 1.0, self.clock.monotonic())
+        if wait > 0:
+            retry = RateLimiter.retry_after(wait)
+            raise RefusalError(
+                429,
+                "headers.authorization",
+                f"too many secrets to check for token id {ident} ({VERIFY_RATE:g}/s, mostly "
+                f"wrong ones); retry in {retry} s",
+                {"Retry-After": str(retry)},
+            )
 
     @staticmethod
     def _too_many(field: str, who: str, wait: float, rate: float, unit: str) -> RefusalError:
@@ -229,11 +256,24 @@ class Bridge:
             raise RefusalError(413, "body", f"body is {int(declared)} bytes; at most {limit}")
         chunks: list[bytes] = []
         size = 0
-        async for chunk in request.stream():
-            size += len(chunk)
-            if size > limit:
-                raise RefusalError(413, "body", f"body is more than {limit} bytes; at most {limit}")
-            chunks.append(chunk)
+        timeout_s = self.settings.body_timeout_s
+        try:
+            async with asyncio.timeout(timeout_s):
+                async for chunk in request.stream():
+                    size += len(chunk)
+                    if size > limit:
+                        raise RefusalError(
+                            413, "body", f"body is more than {limit} bytes; at most {limit}"
+                        )
+                    chunks.append(chunk)
+        except TimeoutError:
+            # a client that sends its body slowly (slowloris) does not hold the request open
+            raise RefusalError(
+                408,
+                "body",
+                f"body not received within {timeout_s:g} s ({size} bytes came)",
+                {"Connection": "close"},
+            ) from None
         raw = b"".join(chunks)
         try:
             # strictly UTF-8 (json.loads of bytes would also take UTF-16 and UTF-32); a UTF-8

@@ -17,6 +17,8 @@ from collections import OrderedDict, deque
 from dataclasses import dataclass
 from typing import Protocol
 
+from phone_bridge.ratelimit import bounded_key
+
 
 class Clock(Protocol):
     """Wall time in UNIX milliseconds and a monotonic time in seconds."""
@@ -70,7 +72,8 @@ class _Source:
 
 
 class OffsetEstimator:
-    """Median of the last ``window`` offset observations of each source (bounded LRU of sources).
+    """Median of the last ``window`` offset observations of each source (bounded LRU of sources,
+    a long source name kept as a digest: :func:`~phone_bridge.ratelimit.bounded_key`).
 
     With ``outlier_ms``, an observation beyond ±``outlier_ms`` (a clock the policy would not
     correct) is kept only when the source's previous one was beyond too: one absurd request (a
@@ -87,6 +90,7 @@ class OffsetEstimator:
 
     def observe(self, source: str, offset_ms: int) -> int:
         """Take one observation and return the source's estimate with it (ms)."""
+        source = bounded_key(source)
         src = self._obs.get(source)
         if src is None:
             src = _Source(self._window)
@@ -106,7 +110,7 @@ class OffsetEstimator:
 
     def estimate(self, source: str) -> int | None:
         """The current estimate, or None for a source without a kept observation."""
-        src = self._obs.get(source)
+        src = self._obs.get(bounded_key(source))
         return None if src is None or not src.obs else round(statistics.median(src.obs))
 
 

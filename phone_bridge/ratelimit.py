@@ -2,9 +2,25 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
+
+MAX_KEY_CHARS = 64
+"""A key longer than this is kept as a digest (:func:`bounded_key`)."""
+
+
+def bounded_key(key: str) -> str:
+    """``key`` itself, or a fixed-size digest of it when longer than :data:`MAX_KEY_CHARS`.
+
+    Device ids come from the request path and have no length limit of their own (a request
+    line may be some 16 KiB): kept as they are, ``max_tracked_sources`` rotating long ids would
+    hold gigabytes. ``#`` is not a key-expression character, so a digest equals no short key.
+    """
+    if len(key) <= MAX_KEY_CHARS:
+        return key
+    return "#" + hashlib.blake2b(key.encode(), digest_size=16).hexdigest()
 
 
 @dataclass
@@ -17,7 +33,7 @@ class RateLimiter:
     """One token bucket per key: ``rate`` units per second, holding at most ``burst``.
 
     Keys not seen for long are forgotten first once ``max_keys`` is reached (a forgotten key
-    starts again with a full bucket).
+    starts again with a full bucket); a long key is kept as a digest (:func:`bounded_key`).
     """
 
     def __init__(self, *, rate: float, burst: float, max_keys: int) -> None:
@@ -27,6 +43,7 @@ class RateLimiter:
         self._buckets: OrderedDict[str, _Bucket] = OrderedDict()
 
     def _bucket(self, key: str, now: float) -> _Bucket:
+        key = bounded_key(key)
         b = self._buckets.get(key)
         if b is None:
             b = _Bucket(self.burst, now)

@@ -10,6 +10,9 @@ peer (:func:`zenoh_linked`), batches are answered 503 rather than 202 for sample
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import ipaddress
 import logging
 import re
 import signal
@@ -18,9 +21,13 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import h11
 import uvicorn
 import zenoh
+from fastapi import FastAPI
+from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from phone_bridge.app import create_app
 from phone_bridge.settings import BridgeSettings
@@ -74,6 +81,101 @@ def run_until_stopped(server: uvicorn.Server) -> None:
     server.run()
 
 
+KEEP_ALIVE_S = 5
+"""How long an idle keep-alive connection stays open (uvicorn's default, set explicitly)."""
+
+
+class GuardedH11Protocol(H11Protocol):
+    """uvicorn's h11 protocol with a deadline for each request's headers.
+
+    uvicorn bounds only the idle time after an answer (``timeout_keep_alive``, reset by every
+    byte that comes), so a client sending a header line now and then (slowloris), or nothing at
+    all, held its connection for ever: a guest could use up the bridge's file descriptors. Here
+    a connection must deliver complete headers within ``header_timeout`` of being opened or of
+    its previous answer (which also bounds the rest of a body the bridge did not read, e.g.
+    after a 401), else it is closed. The body's own deadline is the bridge's (408,
+    ``body_timeout_s``).
+    """
+
+    header_timeout: float = 10.0
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._header_deadline: asyncio.TimerHandle | None = None
+
+    def _arm_header_deadline(self) -> None:
+        self._disarm_header_deadline()
+        self._header_deadline = self.loop.call_later(self.header_timeout, self._header_timed_out)
+
+    def _disarm_header_deadline(self) -> None:
+        if self._header_deadline is not None:
+            self._header_deadline.cancel()
+            self._header_deadline = None
+
+    def _header_timed_out(self) -> None:
+        self._header_deadline = None
+        if not self.transport.is_closing():
+            with contextlib.suppress(h11.LocalProtocolError):
+                self.conn.send(h11.ConnectionClosed())
+            self.transport.close()
+
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        super().connection_made(transport)
+        self._arm_header_deadline()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._disarm_header_deadline()
+        super().connection_lost(exc)
+
+    def handle_events(self) -> None:
+        cycle = self.cycle
+        super().handle_events()
+        if self.cycle is not cycle:  # a request's headers came: the app has it now
+            self._disarm_header_deadline()
+
+    def on_response_complete(self) -> None:
+        self._arm_header_deadline()  # before: a pipelined request handled inside disarms it
+        super().on_response_complete()
+
+
+def uvicorn_config(app: FastAPI, options: ServeOptions, settings: BridgeSettings) -> uvicorn.Config:
+    """The uvicorn configuration of the bridge: its address and TLS, no ``Server`` header, and
+    the connection limits of ``settings`` (``max_connections``, ``header_timeout_s``)."""
+
+    class Protocol(GuardedH11Protocol):
+        header_timeout = settings.header_timeout_s
+
+    return uvicorn.Config(
+        app,
+        host=options.host,
+        port=options.port,
+        ssl_certfile=None if options.tls_cert is None else str(options.tls_cert),
+        ssl_keyfile=None if options.tls_key is None else str(options.tls_key),
+        log_level=options.log_level,
+        server_header=False,
+        http=Protocol,
+        limit_concurrency=settings.max_connections,
+        timeout_keep_alive=KEEP_ALIVE_S,
+    )
+
+
+def plaintext_warning(options: ServeOptions) -> str | None:
+    """The warning for serving plain HTTP beyond loopback (tokens would cross the network in
+    clear), or None."""
+    if options.tls_cert is not None:
+        return None
+    try:
+        loopback = ipaddress.ip_address(options.host).is_loopback
+    except ValueError:  # a host name
+        loopback = options.host == "localhost"
+    if loopback:
+        return None
+    return (
+        f"serving plain HTTP on {options.host}: bearer tokens and samples cross the network "
+        "in clear; give --tls-cert and --tls-key, or listen on 127.0.0.1 behind a TLS proxy"
+    )
+
+
 @dataclass(frozen=True)
 class ServeOptions:
     """Where and how to listen for HTTP."""
@@ -119,15 +221,10 @@ def serve(
         with Presence(
             session, site=site.site, role="bridge", ident=options.ident, snapshot=snapshot
         ):
-            config = uvicorn.Config(
-                app,
-                host=options.host,
-                port=options.port,
-                ssl_certfile=None if options.tls_cert is None else str(options.tls_cert),
-                ssl_keyfile=None if options.tls_key is None else str(options.tls_key),
-                log_level=options.log_level,
-                server_header=False,
-            )
+            config = uvicorn_config(app, options, app.state.bridge.settings)
+            warning = plaintext_warning(options)
+            if warning is not None:
+                log.warning("%s", warning)
             scheme = "https" if options.tls_cert else "http"
             log.info(
                 "phone bridge for site %r on %s://%s:%d",

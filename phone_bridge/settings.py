@@ -20,7 +20,13 @@ class BridgeSettings(BaseModel):
     Rate limits (token buckets)
         ``token_rate``/``token_burst`` requests per second per token; ``device_rate``/
         ``device_burst`` samples per second per phone; ``gateway_rate``/``gateway_burst``
-        readings per second per gateway antenna.
+        readings per second per gateway antenna. ``max_tracked_sources`` clock estimates and
+        buckets are kept (the least recently used is dropped; a long id is kept as a digest).
+    Connections (``phone-bridge serve``: uvicorn)
+        at most ``max_connections`` open at once (beyond, requests are answered 503); a
+        connection must deliver a request's headers within ``header_timeout_s`` of being opened
+        or of its previous answer, and the body within ``body_timeout_s`` of the headers (408),
+        or it is closed: a client that sends slowly (slowloris) cannot hold connections open.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -41,6 +47,10 @@ class BridgeSettings(BaseModel):
     gateway_rate: float = Field(default=2000.0, gt=0.0)
     gateway_burst: float = Field(default=5000.0, ge=1.0)
     max_tracked_sources: int = Field(default=100_000, ge=1)
+
+    max_connections: int = Field(default=500, ge=1)
+    header_timeout_s: float = Field(default=10.0, gt=0.0, le=3600.0)
+    body_timeout_s: float = Field(default=30.0, gt=0.0, le=3600.0)
 
     @model_validator(mode="after")
     def _consistent(self) -> BridgeSettings:

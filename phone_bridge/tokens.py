@@ -21,9 +21,11 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
+import logging
 import os
 import re
 import secrets
+import stat
 import threading
 from datetime import UTC, datetime
 from pathlib import Path
@@ -36,6 +38,7 @@ from rgbw_service.wire.keys import check_chunk
 
 SCHEMA = "phone_bridge.tokens/1"
 PREFIX = "pbt"
+log = logging.getLogger(__name__)
 _TOKEN = re.compile(r"^pbt_([0-9a-f]{12})_([A-Za-z0-9_\-]{20,200})$")
 
 
@@ -127,6 +130,7 @@ def write_token_file(path: Path, tf: TokenFile) -> None:
     text = json.dumps(tf.model_dump(mode="json", by_alias=True), indent=2) + "\n"
     tmp = path.with_name(path.name + ".tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.fchmod(fd, 0o600)  # a leftover .tmp keeps its mode through O_CREAT, maybe 0644
     with os.fdopen(fd, "w", encoding="utf-8") as f:
         f.write(text)
     os.replace(tmp, path)
@@ -194,7 +198,32 @@ class TokenStore:
 
     @classmethod
     def load(cls, path: Path) -> TokenStore:
-        return cls(read_token_file(path).tokens)
+        """The tokens of ``path``, checking its permissions first.
+
+        Raises
+        ------
+        InputError
+            for a file that group or others may write (they could add a token of their own),
+            or a bad file. A file they may only read is served with a warning: it holds hashes
+            and names, not secrets, but should be 0600 as ``token add`` writes it.
+        """
+        try:
+            mode = stat.S_IMODE(path.stat().st_mode)
+        except OSError:
+            mode = 0  # missing or unreadable: read_token_file says which
+        if mode & 0o022:
+            raise InputError(
+                f"{path}: the tokens file may be written by group or others (mode {mode:04o}), "
+                f"who could add a token of their own: expected 0600, run 'chmod 600 {path}'"
+            )
+        tf = read_token_file(path)
+        if mode & 0o044:
+            log.warning(
+                "%s: the tokens file may be read by group or others (mode %04o); expected 0600",
+                path,
+                mode,
+            )
+        return cls(tf.tokens)
 
     def __len__(self) -> int:
         return len(self._by_id)
