@@ -103,7 +103,8 @@ class Recording:
                             f"are whole: cut the file to {end} bytes to read them)"
                         ) from None
                     return
-                except (ValueError, msgpack.FormatError, msgpack.StackError) as exc:
+                # TypeError: a map key that is an array or a map (unhashable)
+                except (ValueError, TypeError, msgpack.FormatError, msgpack.StackError) as exc:
                     raise RecordingError(f"{path}: record {index}: not msgpack ({exc})") from None
                 end = unpacker.tell()
                 if not isinstance(rec, list | tuple) or len(rec) != 2:

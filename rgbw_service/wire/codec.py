@@ -13,6 +13,7 @@ errors: see :func:`split_rss_values`.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -21,7 +22,7 @@ import msgpack
 import numpy as np
 
 from rgbw_service.errors import PayloadError
-from rgbw_service.wire.keys import check_chunk
+from rgbw_service.wire.keys import check_chunk, shown
 
 RSS_MIN_DBM = -120.0
 RSS_MAX_DBM = 0.0
@@ -63,10 +64,18 @@ Message = FgFrame | RssSample
 
 # -- encoding ---------------------------------------------------------------------------------
 def _t_of(t: int) -> int:
-    # refuse what the decoder would refuse, rather than write it (or fail inside msgpack)
-    if isinstance(t, bool) or not 0 <= int(t) <= T_MAX:
-        raise PayloadError(f"t: expected UNIX ms, an integer in [0, 2**63 - 1], got {t!r}")
+    # refuse what the decoder would refuse, rather than write it (or fail inside msgpack): a
+    # float (1.5 was written as 1; NaN raised ValueError), a string, a bool; numpy ints are ints
+    if isinstance(t, bool) or not isinstance(t, numbers.Integral) or not 0 <= int(t) <= T_MAX:
+        raise PayloadError(f"t: expected UNIX ms, an integer in [0, 2**63 - 1], got {shown(t)}")
     return int(t)
+
+
+def _dbm_of(antenna: str, v: float) -> float:
+    # a bool or a string is refused as decode_rss refuses it (float("x") raised ValueError)
+    if isinstance(v, bool | np.bool_) or not isinstance(v, numbers.Real):
+        raise PayloadError(f"rss.{antenna}: expected a number (dBm), got {type(v).__name__}")
+    return float(v)
 
 
 def fg_payload(frame: FgFrame) -> dict[str, Any]:
@@ -95,7 +104,7 @@ def rss_payload(sample: RssSample) -> dict[str, Any]:
     return {
         "t": _t_of(sample.t),
         "device": check_chunk(sample.device, "device"),
-        "rss": {str(k): float(v) for k, v in sample.rss.items()},
+        "rss": {str(k): _dbm_of(str(k), v) for k, v in sample.rss.items()},
     }
 
 
@@ -130,11 +139,11 @@ def _int_field(p: Mapping[str, Any], name: str, *, lo: int = 0, hi: int = T_MAX)
         raise PayloadError(f"{name}: field required")
     v = p[name]
     if isinstance(v, bool) or not isinstance(v, int):
-        raise PayloadError(f"{name}: expected an integer, got {type(v).__name__} {v!r}")
+        raise PayloadError(f"{name}: expected an integer, got {type(v).__name__} {shown(v)}")
     if v < lo:
-        raise PayloadError(f"{name}: expected an integer ≥ {lo}, got {v}")
+        raise PayloadError(f"{name}: expected an integer ≥ {lo}, got {shown(v)}")
     if v > hi:
-        raise PayloadError(f"{name}: expected an integer ≤ {hi}, got {v}")
+        raise PayloadError(f"{name}: expected an integer ≤ {hi}, got {shown(v)}")
     return v
 
 
@@ -192,10 +201,13 @@ def decode_rss(payload: Any) -> RssSample:
     out: dict[str, float] = {}
     for k, v in r.items():
         if not isinstance(k, str):
-            raise PayloadError(f"rss: antenna ids must be strings, got {k!r}")
+            raise PayloadError(f"rss: antenna ids must be strings, got {shown(k)}")
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise PayloadError(f"rss.{k}: expected a number (dBm), got {type(v).__name__}")
-        out[k] = float(v)
+        try:
+            out[k] = float(v)
+        except OverflowError:  # an int beyond float64 in an already-unpacked map (10**400)
+            raise PayloadError(f"rss.{k}: expected a number (dBm), got {shown(v)}") from None
     return RssSample(t=t, device=device, rss=out)
 
 
@@ -205,7 +217,7 @@ def decode(kind: str, payload: Any) -> Message:
         return decode_fg(payload)
     if kind == "rss":
         return decode_rss(payload)
-    raise PayloadError(f"kind: expected 'fg' or 'rss', got {kind!r}")
+    raise PayloadError(f"kind: expected 'fg' or 'rss', got {shown(kind)}")
 
 
 def reading_reason_code(reason: str) -> str:
@@ -310,24 +322,46 @@ def identity_payload(t: int, published: int, person: PersonOut) -> dict[str, Any
     return out
 
 
-def _person(p: Any, where: str) -> PersonOut:
+def _number(p: Mapping[str, Any], name: str, where: str, default: float | None = None) -> float:
+    if name not in p and default is not None:
+        return default
+    if name not in p:
+        raise PayloadError(f"{where}.{name}: field required")
+    v = p[name]
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise PayloadError(f"{where}.{name}: expected a number, got {type(v).__name__} {shown(v)}")
+    try:
+        return float(v)
+    except OverflowError:  # an int beyond float64 in an already-unpacked map
+        raise PayloadError(f"{where}.{name}: expected a number, got {shown(v)}") from None
+
+
+def _person(p: Any, where: str, *, device_required: bool = False) -> PersonOut:
+    """One person of an output payload, with the documented types: ``x``, ``y``, ``confidence``,
+    ``error_m``, ``device_confidence`` numbers (ints accepted), ``track`` an int or nil,
+    ``device`` an id or nil; anything else is refused (``"1.5"`` is no ``x``, 1.7 no track)."""
     if not isinstance(p, Mapping):
         raise PayloadError(f"{where}: expected a map")
-    try:
-        track = p.get("track")
-        device = p.get("device")
-        dc = p.get("device_confidence")
-        return PersonOut(
-            x=float(p["x"]),
-            y=float(p["y"]),
-            track=None if track is None else int(track),
-            device=None if device is None else str(device),
-            confidence=float(p.get("confidence", 0.0)),
-            error_m=float(p.get("error_m", float("nan"))),
-            device_confidence=None if dc is None else float(dc),
+    track = p.get("track")
+    if track is not None and (isinstance(track, bool) or not isinstance(track, int)):
+        raise PayloadError(
+            f"{where}.track: expected an integer or nil, got {type(track).__name__} {shown(track)}"
         )
-    except (KeyError, TypeError, ValueError, OverflowError) as exc:  # int(inf): OverflowError
-        raise PayloadError(f"{where}: {exc}") from None
+    device = p.get("device")
+    if device is None and device_required:
+        raise PayloadError(f"{where}.device: expected a device id, got {shown(device)}")
+    if device is not None:
+        check_chunk(device, f"{where}.device")
+    dc = p.get("device_confidence")
+    return PersonOut(
+        x=_number(p, "x", where),
+        y=_number(p, "y", where),
+        track=track,
+        device=device,
+        confidence=_number(p, "confidence", where, 0.0),
+        error_m=_number(p, "error_m", where, float("nan")),
+        device_confidence=None if dc is None else _number(p, "device_confidence", where),
+    )
 
 
 def decode_occupancy(payload: Any) -> tuple[int, int, list[PersonOut]]:
@@ -344,4 +378,8 @@ def decode_occupancy(payload: Any) -> tuple[int, int, list[PersonOut]]:
 def decode_identity(payload: Any) -> tuple[int, int, PersonOut]:
     """Decode an identity payload into ``(t, published, person)``."""
     p = _as_map(payload)
-    return _int_field(p, "t"), _int_field(p, "published"), _person(p, "identity")
+    return (
+        _int_field(p, "t"),
+        _int_field(p, "published"),
+        _person(p, "identity", device_required=True),
+    )

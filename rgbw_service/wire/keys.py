@@ -17,6 +17,18 @@ ROOT = "rgbw"
 _CHUNK = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.:\-]*")
 
 
+def shown(value: object, limit: int = 80) -> str:
+    """``repr(value)`` for an error message, at most ``limit`` characters; an integer beyond 64
+    bits by its size (Python refuses to print one of more than 4300 digits: ValueError)."""
+    if isinstance(value, int) and value.bit_length() > 64:
+        return f"an integer of {value.bit_length()} bits"
+    try:
+        text = repr(value)
+    except ValueError:  # such an integer inside a list or a map
+        text = "(holding an integer too long to print)"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def is_chunk(value: object) -> bool:
     """Whether ``value`` can be one chunk of a key expression (an id of a site, camera,
     antenna, device or service)."""
@@ -29,7 +41,7 @@ def check_chunk(value: str, what: str) -> str:
     if not is_chunk(value):
         raise PayloadError(
             f"{what}: expected a key-expression chunk of ASCII letters, digits and '_.:-', "
-            f"not starting with '.', ':' or '-', got {value!r}"
+            f"not starting with '.', ':' or '-', got {shown(value)}"
         )
     return value
 
@@ -108,7 +120,7 @@ def parse_input(key: str) -> ParsedKey:
     if len(parts) == 4 and parts[0] == ROOT and parts[2] == "rss":
         return ParsedKey("rss", check_chunk(parts[1], "site"), check_chunk(parts[3], "device"))
     raise PayloadError(
-        f"key: expected rgbw/<site>/cam/<camera>/fg or rgbw/<site>/rss/<device>, got {key!r}"
+        f"key: expected rgbw/<site>/cam/<camera>/fg or rgbw/<site>/rss/<device>, got {shown(key)}"
     )
 
 

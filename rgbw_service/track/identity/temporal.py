@@ -186,6 +186,21 @@ class TemporalIdentity:
             del self._last[dev]
             self._first.pop(dev, None)
             self._pos.pop(dev, None)
+        if self._has.shape[0] > 8 and 4 * len(self._row) < self._has.shape[0]:
+            self._compact_rows()
+
+    def _compact_rows(self) -> None:
+        """Give the memory of forgotten devices back: keep the live rows, in their order, in
+        arrays of twice their number (at least 8). Rows are found through ``_row`` only, so the
+        states, scores and assignments are the same; without this, a burst of device ids (phones
+        changing addresses, or junk) kept the arrays at their largest size for good."""
+        live = sorted(self._row.items(), key=lambda item: item[1])
+        keep = np.array([row for _, row in live], dtype=np.intp)
+        self._score, self._m, self._P = self._score[keep], self._m[keep], self._P[keep]
+        self._t, self._has, self._last_t = self._t[keep], self._has[keep], self._last_t[keep]
+        self._row = {dev: i for i, (dev, _) in enumerate(live)}
+        self._rows, self._free_rows = len(live), []
+        self._alloc(max(8, 2 * len(live)), self._has.shape[1])
 
     def _tracklet_col(self, tracklet: int) -> int:
         col = self._col.get(tracklet)
