@@ -34,8 +34,9 @@ class LocalizerEngine:
     Parameters
     ----------
     localizer : any registered localization method
-    error_m : the error radius reported for every detection, metres (the evaluation's
-        true-positive distance is a sensible value)
+    error_m : the error radius reported for every detection, metres: a fixed value, not a
+        measured one (the default 1.0 is the evaluation's true-positive distance; the tracked
+        output's radius is calibrated, ``docs/tracking.md``, "Error radius")
     confidence : the confidence reported for every detection
     """
 
