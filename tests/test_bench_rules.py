@@ -18,7 +18,9 @@ import numpy as np
 import pytest
 
 from rgbw_service.bench import serve as serve_bench
+from rgbw_service.bench import serve_scene
 from rgbw_service.bench.machine import dumps, ratio
+from rgbw_service.bench.procs import wait_alive
 from rgbw_service.bench.rings import frame_rings, uncached_device_image
 from rgbw_service.bench.track import run_bench as run_track
 from rgbw_service.cli.main import main
@@ -90,7 +92,7 @@ def test_a_daemon_that_exits_is_reported_not_waited_for() -> None:
     daemon = subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
     daemon.wait(timeout=20)
     with pytest.raises(RgbwError, match="camera 0 exited with code 3"):
-        serve_bench._wait_alive(NoToken(), daemon, 0)
+        wait_alive(NoToken(), daemon, 0)
 
 
 def test_cached_scenes_are_keyed_by_their_settings(
@@ -107,11 +109,11 @@ def test_cached_scenes_are_keyed_by_their_settings(
             out.mkdir(parents=True)
             (out / "stream.msgpack").write_bytes(b"")
 
-    monkeypatch.setattr(serve_bench, "_rgbw", fake_rgbw)
-    a = serve_bench.prepare(tmp_path, people=12, seconds=20.0, seed=7)
-    b = serve_bench.prepare(tmp_path, people=12, seconds=30.0, seed=7)
-    c = serve_bench.prepare(tmp_path, people=12, seconds=30.0, seed=8)
-    again = serve_bench.prepare(tmp_path, people=12, seconds=30.0, seed=8)
+    monkeypatch.setattr(serve_scene, "_rgbw", fake_rgbw)
+    a = serve_scene.prepare(tmp_path, people=12, seconds=20.0, seed=7)
+    b = serve_scene.prepare(tmp_path, people=12, seconds=30.0, seed=7)
+    c = serve_scene.prepare(tmp_path, people=12, seconds=30.0, seed=8)
+    again = serve_scene.prepare(tmp_path, people=12, seconds=30.0, seed=8)
     assert len({a.recording, b.recording, c.recording}) == 3
     assert again == c
     assert a.model == b.model != c.model and a.calibration != c.calibration

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import time
 
-from rgbw_service.bench.serve import cpu_seconds, thread_cpu
+from rgbw_service.bench.procs import cpu_seconds, thread_cpu
 
 
 def test_cpu_of_this_process_and_its_threads() -> None:

@@ -41,7 +41,7 @@ from rgbw_service.transport._compat import is_matching, undeclare
 
 def _engine_loop(workdir: str, method: str, stop: Any, frames_done: Any) -> None:
     """Run the engine over the bench scene's frames until ``stop`` is set."""
-    from rgbw_service.bench.serve import prepare
+    from rgbw_service.bench.serve_scene import prepare
     from rgbw_service.recording.reader import Recording
     from rgbw_service.serve.engine import build_engine
     from rgbw_service.stream.frames import bundle_frames
@@ -125,7 +125,7 @@ def check_args(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> int:
     check_args(args)
     workdir = str(args.workdir or Path(tempfile.mkdtemp(prefix="rgbw-bench-gil-")))
-    from rgbw_service.bench.serve import prepare
+    from rgbw_service.bench.serve_scene import prepare
 
     prepare(Path(workdir), people=12, seconds=20.0, seed=7)  # build the scene once
     out: dict[str, Any] = {"machine": machine_info(), "method": args.method}

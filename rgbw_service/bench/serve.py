@@ -19,13 +19,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import subprocess
-import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,116 +29,22 @@ import numpy as np
 import zenoh
 
 from rgbw_service.bench.machine import dumps, load_line, machine_info, machine_line, ratio, rss_mb
+from rgbw_service.bench.procs import cpu_seconds, start_daemon, thread_cpu, wait_alive
+from rgbw_service.bench.serve_scene import (
+    Prepared,
+    looped,
+    prepare,
+    retimed,
+    schedule,
+    site_copy,
+)
 from rgbw_service.cli import plugins
-from rgbw_service.errors import InputError, RgbwError
+from rgbw_service.errors import InputError
 from rgbw_service.methods import registry
 from rgbw_service.recording.reader import Recording
 from rgbw_service.transport import ZenohSettings, build_config, free_port, open_session
 from rgbw_service.transport._compat import is_matching, undeclare
 from rgbw_service.wire import codec, keys
-
-
-@dataclass(frozen=True)
-class Prepared:
-    site: Path
-    model: Path
-    recording: Path
-    calibration: Path
-
-
-def cpu_seconds(pid: int) -> float:
-    """CPU time (user + system) a process has used so far, seconds, from /proc (NaN if gone)."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return float("nan")
-    fields = stat.rsplit(")", 1)[1].split()  # after "pid (comm)": state is fields[0]
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def thread_cpu(pid: int) -> dict[str, float]:
-    """CPU seconds used so far by the threads of a process, summed by thread name (``comm``:
-    Zenoh's runtimes name theirs, e.g. ``rx-0``, ``net-0``; Python's threads are all named after
-    the interpreter here, main thread included); empty if the process is gone."""
-    out: dict[str, float] = {}
-    tick = os.sysconf("SC_CLK_TCK")
-    try:
-        tasks = list(Path(f"/proc/{pid}/task").iterdir())
-    except OSError:
-        return out
-    for task in tasks:
-        try:
-            stat = (task / "stat").read_text()
-        except OSError:
-            continue
-        head, tail = stat.rsplit(")", 1)
-        name = head.split("(", 1)[1]
-        f = tail.split()
-        out[name] = out.get(name, 0.0) + (int(f[11]) + int(f[12])) / tick
-    return out
-
-
-def _rgbw(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "rgbw_service.cli.main", *args], check=True)
-
-
-def prepare(workdir: Path, *, people: int, seconds: float, seed: int) -> Prepared:
-    """Simulate a calibration walk and a crowd, fit the radio model (cached in ``workdir``,
-    under names that hold every setting they were made with, so a rerun with other settings
-    does not reuse them)."""
-    calib, model = workdir / f"calib-{seed + 1000}", workdir / f"model-{seed + 1000}.rgbw"
-    crowd = workdir / f"crowd-{people}-{seconds:g}s-seed{seed}"
-    if not (calib / "stream.msgpack").exists():
-        _rgbw(
-            "simulate",
-            "--calibration",
-            "--seed",
-            str(seed + 1000),
-            "--seconds",
-            "120",
-            "-o",
-            str(calib),
-        )
-    if not model.exists():
-        _rgbw("calibrate", str(calib), "-o", str(model))
-    if not (crowd / "stream.msgpack").exists():
-        _rgbw(
-            "simulate",
-            "--people",
-            str(people),
-            "--seed",
-            str(seed),
-            "--seconds",
-            str(seconds),
-            "-o",
-            str(crowd),
-        )
-    return Prepared(site=crowd / "site.json", model=model, recording=crowd, calibration=calib)
-
-
-def schedule(
-    rec: Recording, *, extra_devices: int, rate_hz: float, seed: int
-) -> Iterator[tuple[int, str, bytes]]:
-    """The recording's records plus extra devices' RSS, in time order: ``(t, key, bytes)``."""
-    rng = np.random.default_rng(seed)
-    site = rec.site
-    ants = site.antenna_ids
-    records = [(p["t"], k, codec.pack(p)) for _, k, p in rec.iter_raw()]
-    if not records:
-        return
-    t0, t1 = records[0][0], records[-1][0]
-    extra: list[tuple[int, str, bytes]] = []
-    period = 1000.0 / rate_hz
-    for i in range(extra_devices):
-        dev = f"02:00:00:{i // 65536:02x}:{(i // 256) % 256:02x}:{i % 256:02x}"
-        t = t0 + rng.uniform(0, period)
-        while t < t1:
-            rss = {a: float(np.round(rng.uniform(-95, -65))) for a in ants}
-            s = codec.RssSample(t=int(t), device=dev, rss=rss)
-            extra.append((int(t), keys.rss(site.site, dev), codec.encode(s)))
-            t += period * rng.uniform(0.8, 1.2)
-    merged = sorted(records + extra, key=lambda e: e[0])
-    yield from merged
 
 
 def _settings(listen: int, connect: list[int]) -> ZenohSettings:
@@ -166,113 +68,6 @@ def _percentiles(ms: list[float]) -> dict[str, float]:
     }
 
 
-def _retimed(items: list[tuple[int, str, bytes]], start_ms: int) -> list[tuple[int, str, bytes]]:
-    """Capture times shifted so that the first record is at ``start_ms`` (about when it will be
-    published), as a live camera and live phones would stamp them."""
-    if not items:
-        return items
-    off = start_ms - items[0][0]
-    out = []
-    for t, key, data in items:
-        p = codec.unpack(data)
-        p["t"] = t + off
-        out.append((t + off, key, codec.pack(p)))
-    return out
-
-
-def _looped(
-    items: list[tuple[int, str, bytes]], minutes: float | None
-) -> Iterator[tuple[int, str, bytes]]:
-    """The schedule, repeated with times shifted by its span until ``minutes`` have passed."""
-    yield from items
-    if minutes is None or not items:
-        return
-    span = items[-1][0] - items[0][0] + 67
-    total = minutes * 60_000
-    k = 1
-    while k * span < total:
-        for t, key, data in items:
-            p = codec.unpack(data)
-            p["t"] = t + k * span
-            yield t + k * span, key, codec.pack(p)
-        k += 1
-
-
-def _site_copy(prep: Prepared, k: int, workdir: Path) -> tuple[Path, str, Path]:
-    """A copy of the site with the id suffixed by ``k`` (one daemon per copy) and a radio
-    model fitted for it on the same calibration walk (models are tied to their site)."""
-    from rgbw_service.radio.model import fit_model
-    from rgbw_service.radio.samples import labelled_samples
-    from rgbw_service.site.model import load_site
-
-    site = load_site(prep.site)
-    name = f"{site.site}{k}"
-    copy = site.model_copy(update={"site": name})
-    path = workdir / f"site-{name}.json"
-    path.write_text(copy.to_json())
-    model = workdir / f"{prep.model.stem}-{name}.rgbw"
-    if not model.exists():
-        fit_model(copy, labelled_samples(Recording(prep.calibration))).save(model)
-    return path, name, model
-
-
-def _daemon(
-    site: Path,
-    model: Path,
-    *,
-    method: str,
-    ident: str,
-    wait_ms: int,
-    ports: list[int],
-    fixed_wait: bool,
-    self_calibration: bool = True,
-) -> subprocess.Popen[bytes]:
-    cmd = [
-        sys.executable,
-        "-m",
-        "rgbw_service.cli.serve",
-        "--site",
-        str(site),
-        "--model",
-        str(model),
-        "--method",
-        method,
-        "--id",
-        ident,
-        "--wait-ms",
-        str(wait_ms),
-        "--listen",
-        f"tcp/127.0.0.1:{free_port()}",
-        "--no-multicast-scouting",
-        *(["--fixed-wait"] if fixed_wait else []),
-        *([] if self_calibration else ["--no-self-calibration"]),
-    ]
-    for p in ports:
-        cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
-    return subprocess.Popen(cmd, env=dict(os.environ))
-
-
-ALIVE_TIMEOUT_S = 300.0
-"""How long a daemon may take to announce itself (building and warming up its engine)."""
-
-
-def _wait_alive(alive: Any, daemon: subprocess.Popen[bytes], k: int) -> None:
-    """Wait for camera ``k``'s daemon's liveliness token; refuse one that exited or hangs."""
-    deadline = time.monotonic() + ALIVE_TIMEOUT_S
-    while alive.try_recv() is None:
-        code = daemon.poll()
-        if code is not None:
-            raise RgbwError(
-                f"rgbw-serve of camera {k} exited with code {code} before it announced "
-                "itself (its error is above)"
-            )
-        if time.monotonic() > deadline:
-            raise RgbwError(
-                f"rgbw-serve of camera {k} did not announce itself within {ALIVE_TIMEOUT_S:g} s"
-            )
-        time.sleep(0.05)
-
-
 def run_latency(
     prep: Prepared,
     *,
@@ -294,10 +89,10 @@ def run_latency(
         base = [it for it in base if it[0] - base[0][0] <= seconds * 1000]
     p_src, p_con = free_port(), free_port()
     work = prep.site.parent.parent
-    sites = [_site_copy(prep, k, work) for k in range(cameras)]
+    sites = [site_copy(prep, k, work) for k in range(cameras)]
     old = f"rgbw/{rec.site.site}/"
     daemons = [
-        _daemon(
+        start_daemon(
             path,
             model,
             method=method,
@@ -348,7 +143,7 @@ def run_latency(
                 alive = con.liveliness().declare_subscriber(
                     f"rgbw/{name}/alive/serve/bench{k}", history=True
                 )
-                _wait_alive(alive, daemons[k], k)
+                wait_alive(alive, daemons[k], k)
                 undeclare(alive)
             pubs: dict[str, zenoh.Publisher] = {}
             for _, name, _m in sites:
@@ -376,14 +171,14 @@ def run_latency(
             mem_start = [rss_mb(d.pid) for d in daemons]
             cpu_start = [cpu_seconds(d.pid) for d in daemons]
             threads_start = thread_cpu(daemons[0].pid)
-            base = _retimed(base, time.time_ns() // 1_000_000 + 100)
+            base = retimed(base, time.time_ns() // 1_000_000 + 100)
             start = time.monotonic() + 0.1
             own_cpu0, wall0 = time.process_time(), time.monotonic()
             t0 = base[0][0]
             fg0 = keys.fg(rec.site.site, cam)  # site 0's frames (published first) are timed
             mem_trace: list[tuple[float, float]] = []  # (s since start, MiB) of the first daemon
             next_mem = 0.0
-            for t, key0, data in _looped(base, minutes):
+            for t, key0, data in looped(base, minutes):
                 if time.monotonic() - start >= next_mem:
                     mem_trace.append((round(next_mem), rss_mb(daemons[0].pid)))
                     next_mem += 30.0
