@@ -286,6 +286,7 @@ class Service:
                 for d in old:
                     del self._state_identity[d]
         self._inc("frames_published", 1)
+        self._inc("people_published", len(people))
         self._inc("identity_published", len(ident))
         if self.on_output is not None:
             self.on_output(frame, people, now)
@@ -308,7 +309,9 @@ class Service:
         ]
 
     def snapshot(self) -> dict[str, Any]:
-        """Counters and health for the status queryable (cheap; no waiting)."""
+        """Counters, health and the camera localized, for the status queryable (cheap; no
+        waiting). Every value in ``counters`` only grows while the service runs, except
+        ``selfcal:collected`` and ``selfcal:cells``, levels (docs/protocol.md)."""
         with self._lock:
             lat = np.array(self._latency_ms, dtype=float)
             eng = np.array(self._engine_ms, dtype=float)
@@ -323,7 +326,7 @@ class Service:
         counts["frames_skipped"] = self.slot.skipped
         if self.selfcal is not None:
             counts.update(self.selfcal.snapshot())
-        out: dict[str, Any] = {"counters": counts, "health": "ok"}
+        out: dict[str, Any] = {"counters": counts, "health": "ok", "camera": self.camera.id}
         out["rss_delay_ms"] = self.fuser.rss_delay_ms
         if lat.size:
             p50, p99 = np.percentile(lat, [50, 99])
