@@ -215,3 +215,75 @@ def test_frames_smaller_than_the_mask_are_said_once_and_shown_in_the_status(
         assert status["upscaled"] is True
     else:
         assert warned == [] and status["upscaled"] is False
+
+
+class _Stalling:
+    """A live source that gives ``frames`` frames, then blocks in its read (a stream that
+    stalls without an error) until released."""
+
+    def __init__(self, frames: int) -> None:
+        self.frames = frames
+        self.n = 0
+        self.unblock = threading.Event()
+
+    @property
+    def is_live(self) -> bool:
+        return True
+
+    def read(self) -> np.ndarray | None:
+        self.n += 1
+        if self.n > self.frames:
+            self.unblock.wait(30)
+            return None
+        return _frame(self.n)
+
+    def release(self) -> None:
+        self.unblock.set()
+
+
+def test_a_stream_that_stalls_is_taken_as_down_and_reconnected(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    opened: list[_Stalling] = []
+
+    def factory() -> NewestFrameReader:
+        opened.append(_Stalling(frames=3))
+        return NewestFrameReader(opened[-1], stall_s=0.3)
+
+    agent = CameraAgent(
+        default_site(),
+        "cam0",
+        factory,
+        MemoryPublisher(),
+        extractor=ForegroundExtractor(learning_frames=0),
+        backoff_s=(0.01, 0.01),
+    )
+    with caplog.at_level(logging.WARNING):
+        c = agent.run(max_frames=5)  # 3 from the first stream, then the stall, then the second
+    assert len(opened) >= 2 and c["reconnects"] >= 1
+    assert "sent no frame for 0.3 s: taken as down" in caplog.text
+
+
+def test_a_stop_ends_the_wait_for_a_frame_of_a_stalled_stream() -> None:
+    stalled = _Stalling(frames=1)
+    agent = CameraAgent(
+        default_site(),
+        "cam0",
+        lambda: NewestFrameReader(stalled, stall_s=60.0),
+        MemoryPublisher(),
+        extractor=ForegroundExtractor(learning_frames=0),
+    )
+    done = threading.Event()
+    result: list[object] = []
+
+    def run() -> None:
+        result.append(agent.run())
+        done.set()
+
+    threading.Thread(target=run, daemon=True).start()
+    time.sleep(0.3)  # the agent now waits for the second frame
+    t0 = time.monotonic()
+    agent.stop_event.set()
+    assert done.wait(5.0), "the agent kept waiting for a frame after the stop"
+    assert time.monotonic() - t0 < 3.0
+    assert agent.counters["reconnects"] == 0  # a stop is not a dropped stream

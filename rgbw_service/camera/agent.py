@@ -216,12 +216,16 @@ class CameraAgent:
                     fps = getattr(source, "fps", None)
                 limiter = RateLimiter(fps, sleep=self.sleep)
                 first = True
+                if isinstance(source, NewestFrameReader):  # a stop ends its wait for a frame
+                    source.interrupt = self.stop_event
             assert limiter is not None
             if not source.is_live:  # a file waits for its reader; a live source does not
                 limiter.wait()
             if self.stop_event.is_set():
                 break
             frame = source.read()
+            if frame is None and self.stop_event.is_set():  # stopped while waiting for it
+                break
             t = self.clock_ms()
             if isinstance(source, NewestFrameReader):  # stamped when it came, not now
                 t = source.stamp_ms if source.stamp_ms is not None else t

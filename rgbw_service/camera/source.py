@@ -72,6 +72,10 @@ class OpenCVSource:
         self._cap.release()
 
 
+STALL_S = 10.0
+"""How long a live source may send nothing before :meth:`NewestFrameReader.read` takes it as
+down (a stream that stalls without an error: the agent then reconnects), seconds."""
+
 RELEASE_WAIT_S = 2.0
 """How long :meth:`NewestFrameReader.release` waits for its thread, s: a thread still in a read
 then (a stalled stream) releases the source itself when the read returns."""
@@ -95,10 +99,22 @@ class NewestFrameReader:
     ----------
     source : the live source (released by the thread when it ends)
     clock_ms : wall clock, UNIX ms (injectable for tests)
+    stall_s : a source that sends no frame for this long is taken as down: :meth:`read`
+        returns None (logged), as for a failed read, so that the agent reconnects
     """
 
-    def __init__(self, source: FrameSource, *, clock_ms: Callable[[], int] = wall_ms) -> None:
+    def __init__(
+        self,
+        source: FrameSource,
+        *,
+        clock_ms: Callable[[], int] = wall_ms,
+        stall_s: float = STALL_S,
+    ) -> None:
+        if not stall_s > 0:
+            raise InputError(f"stall_s: expected a positive number of seconds, got {stall_s}")
         self.source = source
+        self.stall_s = stall_s
+        self.interrupt: threading.Event | None = None  # set: read() returns None at once
         self.fps: float | None = getattr(source, "fps", None)
         self.stamp_ms: int | None = None
         self._clock_ms = clock_ms
@@ -136,9 +152,23 @@ class NewestFrameReader:
             self.source.release()
 
     def read(self) -> np.ndarray | None:
+        """The newest frame not returned yet, waiting for it; None when the source failed, sent
+        nothing for ``stall_s`` (a stalled stream), or :attr:`interrupt` was set (a stop)."""
+        deadline = time.monotonic() + self.stall_s
         with self._cond:
             while self._frame is None and not self._ended:
-                self._cond.wait()
+                if self.interrupt is not None and self.interrupt.is_set():
+                    return None
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    log.warning(
+                        "%s sent no frame for %g s: taken as down",
+                        getattr(self.source, "spec", "the source"),
+                        self.stall_s,
+                    )
+                    self._ended = True
+                    return None
+                self._cond.wait(min(left, 0.25))
             frame, self._frame = self._frame, None
             if frame is not None:
                 self.stamp_ms = self._frame_ms
