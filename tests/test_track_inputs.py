@@ -196,6 +196,7 @@ def test_overrides_given_twice_or_out_of_range_are_refused() -> None:
 # -- experiments: refusals before any simulation ------------------------------------------------
 @pytest.fixture
 def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    import rgbw_service.cli.simulate  # noqa: F401  (imported first, it keeps the real simulate)
     import rgbw_service.sim as sim
 
     def simulate(*args: Any, **kwargs: Any) -> Path:

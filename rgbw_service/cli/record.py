@@ -5,7 +5,9 @@ non-empty ``-o`` directory is refused unless ``--force``, which replaces a recor
 there (its known files are removed once the session is open) but refuses a directory holding
 anything else (:func:`~rgbw_service.recording.output.check_output`). At the end it prints
 ``wrote N records; late L, invalid I, future F``: the messages left out, by reason
-(:mod:`rgbw_service.serve.record`).
+(:mod:`rgbw_service.serve.record`). A write that fails (a full disk) stops the recording: the
+summary counts the records the file keeps (whole, readable), and the command exits with an
+error naming the file, the cause and the messages not written (code 2).
 """
 
 from __future__ import annotations
@@ -91,7 +93,9 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             for e in exprs
         ]
         try:
-            while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+            while rec.error is None and not stop.is_set():
+                if deadline is not None and time.monotonic() >= deadline:
+                    break
                 try:
                     key, data = inbox.get(timeout=0.1)
                 except queue.Empty:
@@ -105,10 +109,13 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
                     rec.add(*inbox.get_nowait())
                 except queue.Empty:
                     break
-            rec.close()
+            rec.close()  # a failed write is kept in rec.error
     c = rec.counters
     print(
         f"wrote {c['written']} records; late {c['late']}, invalid {c['invalid']}, "
         f"future {c['future']}"
     )
+    failure = rec.failure()
+    if failure is not None:
+        raise failure
     return 0

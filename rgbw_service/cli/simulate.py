@@ -1,17 +1,25 @@
-"""``rgbw simulate``: write a simulated recording (``docs/simulator.md``)."""
+"""``rgbw simulate``: write a simulated recording (``docs/simulator.md``).
+
+A write that fails (a full disk, a directory that cannot be written) removes what this run
+wrote (a shorter recording whose ``meta.json`` says ``--seconds`` must not pass for a whole
+one) and exits with an error naming the file and the cause (code 2), as Ctrl-C does with 130.
+OpenCV reports no failed write of the ``--video`` file: its frame count is checked instead.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
 from rgbw_service.cli.progress import Progress
-from rgbw_service.errors import InputError
+from rgbw_service.errors import InputError, RecordingError
 from rgbw_service.recording.output import RECORDING_FILES, check_output
+from rgbw_service.recording.writer import reason
 from rgbw_service.sim import SimConfig, render_video, simulate
 from rgbw_service.site.default import default_site
 from rgbw_service.site.model import Site, load_site
@@ -237,6 +245,39 @@ def _remove_recording(out: Path, *, existed: bool) -> None:
         out.rmdir()
 
 
+def _write_failed(what: str, cause: str, remove: Callable[[], None]) -> RecordingError:
+    """The error of a write that failed (``cause``: naming the file); ``remove`` deletes what
+    the run wrote (``what``, in words)."""
+    try:
+        remove()
+        done = f"removed {what}"
+    except OSError as exc:
+        done = f"could not remove {what} ({reason(exc)}): delete it"
+    return RecordingError(f"{cause}; {done}")
+
+
+def _cause(exc: OSError | RecordingError) -> str:
+    """A failed write in words, naming the file (the writer's errors do)."""
+    if isinstance(exc, RecordingError) or exc.filename is None:
+        return str(exc)
+    return f"{exc.filename}: cannot write: {reason(exc)}"
+
+
+def _video_frames(path: str | Path) -> int:
+    """The frames of a video file that can be read back (decoded one by one: the header's
+    frame count is written at the start of the file and survives a cut-off end)."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    try:
+        while cap.isOpened() and cap.read()[0]:
+            n += 1
+    finally:
+        cap.release()
+    return n
+
+
 def run(args: argparse.Namespace) -> int:
     site = site_from_args(args)
     config = config_from_args(args, site)
@@ -252,6 +293,12 @@ def run(args: argparse.Namespace) -> int:
         # a shorter recording whose meta.json says --seconds must not pass for a whole one
         _remove_recording(output, existed=existed)
         return _interrupted(f"removed the incomplete recording in {output}")
+    except (OSError, RecordingError) as exc:
+        raise _write_failed(
+            f"the incomplete recording in {output}",
+            _cause(exc),
+            lambda: _remove_recording(output, existed=existed),
+        ) from None
     print(f"wrote {out} ({config.n_frames} frames, {config.seconds:g} s, preset {config.preset})")
     if args.video is not None:
         scale = 4 if args.video_scale is None else args.video_scale
@@ -270,6 +317,20 @@ def run(args: argparse.Namespace) -> int:
             Path(args.video).unlink(missing_ok=True)
             return _interrupted(
                 f"removed the incomplete video {args.video} (the recording is whole)"
+            )
+        except OSError as exc:
+            raise _write_failed(
+                f"the incomplete video {args.video} (the recording is whole)",
+                _cause(exc),
+                lambda: Path(args.video).unlink(missing_ok=True),
+            ) from None
+        frames = _video_frames(video)
+        if frames != lead + config.n_frames:
+            raise _write_failed(
+                f"the incomplete video {args.video} (the recording is whole)",
+                f"--video {args.video}: cannot write: the file holds {frames} of its "
+                f"{lead + config.n_frames} frames (OpenCV reports no failed write: a full disk?)",
+                lambda: Path(args.video).unlink(missing_ok=True),
             )
         print(
             f"wrote {video} ({lead} empty frames, then the recording's {config.n_frames}; "

@@ -22,6 +22,7 @@ from rgbw_service.cli.paths import check_out
 from rgbw_service.cli.site_questions import Ask, blind_camera, spec_from_args
 from rgbw_service.cli.site_values import parse_intrinsics, parse_size
 from rgbw_service.errors import InputError
+from rgbw_service.recording.writer import reason, write_atomically
 from rgbw_service.site import load_site, parse_site
 from rgbw_service.site.calibrate import (
     Intrinsics,
@@ -38,10 +39,14 @@ __all__ = ["Ask", "register", "run_calibrate", "run_init", "run_show", "spec_fro
 
 # -- output files ---------------------------------------------------------------------------
 def _write(out: Path, text: str, flag: str = "--out") -> None:
+    """Write ``out`` atomically: a write that fails leaves a file there (``--force``) whole."""
     try:
-        out.write_text(text, encoding="utf-8")
+        write_atomically(out, text.encode("utf-8"))
     except OSError as exc:
-        raise InputError(f"{flag} {out}: cannot write the file: {exc.strerror}") from None
+        raise InputError(
+            f"{flag} {out}: cannot write the file: {reason(exc)} (an existing file is left as "
+            "it was)"
+        ) from None
 
 
 # -- commands ---------------------------------------------------------------------------------

@@ -35,6 +35,7 @@ from rgbw_service.radio.arrays import field, pack_array, unpack_array
 from rgbw_service.radio.model import NOISE_MODES, RadioModel
 from rgbw_service.radio.params import ModelParams
 from rgbw_service.radio.rbf import RbfMachine
+from rgbw_service.recording.writer import reason, write_atomically
 from rgbw_service.site.model import Site
 
 SCHEMA = "rgbw.radio-model/1"
@@ -87,12 +88,18 @@ def model_payload(model: RadioModel) -> dict[str, Any]:
 
 
 def save_model(model: RadioModel, path: str | Path) -> None:
-    """Write ``model`` to ``path`` (atomically: a temporary file renamed into place)."""
+    """Write ``model`` to ``path`` atomically (a temporary file renamed into place: an
+    existing file stays whole until the new one is). A write that fails (a full disk, a
+    directory that cannot be written) leaves no partial file and raises ModelError naming the
+    file and the cause."""
     data = msgpack.packb(model_payload(model), use_bin_type=True)
     p = Path(path)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(p)
+    try:
+        write_atomically(p, data)
+    except OSError as exc:
+        raise ModelError(
+            f"{p}: cannot write the model file: {reason(exc)} (an existing file is left as it was)"
+        ) from None
 
 
 def _params(data: Any) -> ModelParams:

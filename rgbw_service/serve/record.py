@@ -24,6 +24,15 @@ wall clock (only a replay faster than real time runs so), nothing is taken as ``
 jump on is a pause of the replay. So past times (a replay with the recorded times) and capture
 time running faster than the wall clock are recorded as before.
 
+**A write that fails** (a full disk, a disk gone read-only, ``stream.msgpack`` removed) ends
+the recording: the file is cut back to its whole records, so that it stays readable
+(:class:`~rgbw_service.recording.writer.RecordingWriter`), ``written`` counts those, and
+:attr:`Recorder.error` holds the failure. Every message taken after it, and every one still in
+the reorder buffer or in the failed write, is counted as ``unwritten``; :meth:`Recorder.failure`
+is the error to report (naming the file, the cause and what was not written). ``rgbw record``
+stops then, prints its summary and exits with that error (code 2): the disk stays full, and
+going on would drop every message silently.
+
 The recording directory is guarded by :mod:`rgbw_service.recording.output`.
 """
 
@@ -36,7 +45,7 @@ from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
-from rgbw_service.errors import InputError, PayloadError
+from rgbw_service.errors import InputError, PayloadError, RecordingError
 from rgbw_service.recording.reader import check_input
 from rgbw_service.recording.writer import RecordingWriter
 from rgbw_service.site.model import Site
@@ -88,6 +97,8 @@ class Recorder:
         self._newest_t: int | None = None
         self._newest_at = 0  # the clock when the message at ``_newest_t`` arrived, ms
         self._future_keys: set[str] = set()  # keys whose first future message was logged
+        self.error: RecordingError | None = None
+        """The write failure that ended the recording (see the module docstring), or None."""
 
     def _now_ms(self, wall: int | None = None) -> int:
         """The recorder's clock, UNIX ms: the wall clock (``wall``, else :attr:`clock`), or the
@@ -99,6 +110,9 @@ class Recorder:
         return max(now, self._newest_t + now - self._newest_at)
 
     def add(self, key: str, payload: bytes) -> None:
+        if self.error is not None:  # the recording has ended
+            self.counters["unwritten"] += 1
+            return
         try:
             p = unpack(payload)
             if not isinstance(p, dict):
@@ -146,10 +160,41 @@ class Recorder:
     def _flush(self, upto: float) -> None:
         while self._heap and self._heap[0][0] <= upto:
             t, _, key, payload = heapq.heappop(self._heap)
-            self.writer.write_raw(key, t, payload)
+            try:
+                self.writer.write_raw(key, t, payload)
+            except RecordingError as exc:
+                self._failed(exc, taken=1)
+                return
             self._written_t = t
             self.counters["written"] += 1
 
+    def _failed(self, exc: RecordingError, *, taken: int) -> None:
+        """End the recording on a failed write: ``written`` becomes what the file keeps; the
+        rest of what was taken (``taken`` records handed to the writer but not yet counted, and
+        the reorder buffer) is ``unwritten``."""
+        lost = self.counters["written"] + taken - self.writer.records + len(self._heap)
+        self.counters["written"] = self.writer.records
+        if lost:
+            self.counters["unwritten"] += lost
+        self._heap.clear()
+        self.error = exc
+
+    def failure(self) -> RecordingError | None:
+        """The error that ended the recording, with the count of messages not written."""
+        if self.error is None:
+            return None
+        return RecordingError(
+            f"{self.error}; {self.counters['unwritten']} messages received were not written "
+            "(the recording stopped there)"
+        )
+
     def close(self) -> None:
-        self._flush(float("inf"))
-        self.writer.close()
+        """Write the reorder buffer and close the file; a failed write is kept in
+        :attr:`error` (see the module docstring), not raised."""
+        if self.error is None:
+            self._flush(float("inf"))
+        try:
+            self.writer.close()
+        except RecordingError as exc:
+            if self.error is None:
+                self._failed(exc, taken=0)
