@@ -231,6 +231,7 @@ def _answers(replies: list[zenoh.Reply]) -> list[tuple[str, Any]]:
             out.append((str(r.ok.key_expr), _unpack(r.ok.payload.to_bytes())))
         else:
             assert r.err is not None
+            assert str(r.err.encoding) == "text/plain"  # docs/protocol.md: error replies
             out.append(("error", r.err.payload.to_bytes().decode()))
     return out
 

@@ -81,6 +81,7 @@ def test_a_failing_snapshot_answers_reply_err(pair: tuple[zenoh.Session, zenoh.S
         replies = list(b.get("rgbw/lab/status/cam/c0", timeout=5.0))
         assert len(replies) == 1 and replies[0].err is not None
         assert replies[0].err.payload.to_string() == "status snapshot failed: counters unavailable"
+        assert str(replies[0].err.encoding) == "text/plain"
 
 
 def test_zenoh_publisher_one_publisher_per_key(pair: tuple[zenoh.Session, zenoh.Session]) -> None:

@@ -16,7 +16,7 @@ import zenoh
 
 from rgbw_service.serve.service import Service
 from rgbw_service.transport._compat import undeclare
-from rgbw_service.transport.encoding import msgpack_encoding
+from rgbw_service.transport.encoding import msgpack_encoding, reply_error
 from rgbw_service.transport.presence import Presence
 from rgbw_service.wire import keys
 
@@ -65,7 +65,7 @@ class ServeNode:
         with query:
             data = self.service.state_occupancy()
             if data is None:
-                query.reply_err(b"no occupancy published yet")
+                reply_error(query, "no occupancy published yet")
                 return
             key = keys.state_occupancy(self.service.site.site)
             query.reply(key, data, encoding=self._encoding)

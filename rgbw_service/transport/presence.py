@@ -13,7 +13,8 @@ A program (``rgbw-serve``, the camera agent, the phone bridge) declares, for its
 
 The snapshot comes from a callable that the worker keeps cheap: it must return a ready mapping
 (e.g. a copy of counters under a short lock) without I/O or waiting, because it runs inside the
-Zenoh callback. If it raises, the query gets ``reply_err`` with the reason as UTF-8 text.
+Zenoh callback. If it raises, the query gets an error reply with the reason as UTF-8 text
+(``text/plain``).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from typing import Any
 import zenoh
 
 from rgbw_service.transport._compat import undeclare
-from rgbw_service.transport.encoding import MSGPACK, msgpack_encoding
+from rgbw_service.transport.encoding import MSGPACK, msgpack_encoding, reply_error
 from rgbw_service.wire import keys
 from rgbw_service.wire.codec import pack
 
@@ -115,7 +116,7 @@ class Presence:
             except Exception as exc:  # a broken snapshot must not kill the Zenoh thread
                 reason = f"status snapshot failed: {exc}"
                 log.warning("%s: %s", self.status_key, reason)
-                query.reply_err(reason.encode())
+                reply_error(query, reason)
                 return
             query.reply(self.status_key, payload, encoding=self._encoding)
 
