@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from track_fakes import FPS, Walkers, noisy_detections
 
 from rgbw_service.errors import InputError
@@ -168,3 +170,53 @@ def test_person_leaving_and_reentering_gets_a_rebirth_link() -> None:
         reborn += list(tr.events.started)
         k += 1
     assert reborn and reborn[0].links and reborn[0].links[0].kind == "rebirth"
+
+
+def _groups_by_union_find(ids: list[int], g: np.ndarray) -> dict[int, frozenset[int]]:
+    """The former implementation (a union-find over shared columns), as a reference."""
+    labels = list(range(len(ids)))
+
+    def root(i: int) -> int:
+        while labels[i] != i:
+            i = labels[i]
+        return i
+
+    for col in np.nonzero(g.sum(axis=0) >= 2)[0]:
+        rows = np.nonzero(g[:, col])[0]
+        for r in rows[1:]:
+            labels[root(int(r))] = root(int(rows[0]))
+    roots = [root(i) for i in range(len(ids))]
+    out = {}
+    for i, r in enumerate(roots):
+        m = frozenset(ids[j] for j in range(len(ids)) if roots[j] == r)
+        out[ids[i]] = frozenset((ids[i], -1)) if len(m) == 1 and g[i].sum() >= 2 else m
+    return out
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    st.one_of(st.integers(1, 12), st.integers(60, 90)).flatmap(  # both paths (UNION_FIND_UP_TO)
+        lambda n: st.tuples(
+            st.just(n),
+            st.integers(0, 12 if n <= 12 else 90),
+            st.floats(0.0, 0.6 if n <= 12 else 0.05),
+            st.integers(0, 2**31 - 1),
+        )
+    )
+)
+def test_conflict_groups_are_the_components_of_shared_detections(
+    case: tuple[int, int, float, int],
+) -> None:
+    n, m, p, seed = case
+    g = np.random.default_rng(seed).random((n, m)) < p
+    ids = [100 + 3 * i for i in range(n)]
+    assert conflict_groups(ids, g) == _groups_by_union_find(ids, g)
+
+
+def test_conflict_groups_of_a_crowd_share_one_set() -> None:
+    """300 tracks all in one group: one frozenset for all, not one each (was quadratic)."""
+    g = np.zeros((300, 300), dtype=bool)
+    idx = np.arange(300)
+    g[idx, idx] = g[idx[:-1], idx[1:]] = True  # a chain: each track shares with the next
+    groups = conflict_groups(list(range(300)), g)
+    assert len({id(s) for s in groups.values()}) == 1 and len(groups[0]) == 300

@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
 
 from rgbw_service.errors import InputError
 from rgbw_service.track.base import Association, Track
@@ -77,6 +79,40 @@ class TrackletEvents:
     died: tuple[int, ...] = ()
 
 
+UNION_FIND_UP_TO = 64
+"""Up to this many tracks the groups come from a union-find in Python (≈ 30 µs at 12 tracks);
+above it from scipy's ``connected_components`` on the graph of tracks and detections (≈ 0.25
+ms; 3 ms at 300 tracks in one group, where the union-find took 10–12 ms, growing with the
+square of a dense crowd)."""
+
+
+def _components(g: np.ndarray) -> list[int]:
+    """A component label per row of ``g`` (n_tracks, n_detections): rows that share a column,
+    directly or through others, get the same label."""
+    n = g.shape[0]
+    if n > UNION_FIND_UP_TO:
+        # the bipartite graph tracks + detections with an edge per gated pair: O(nnz)
+        rows, cols = np.nonzero(g)
+        m = g.shape[1]
+        a = sparse.coo_matrix((np.ones(rows.size, dtype=np.int8), (rows, n + cols)), (n + m, n + m))
+        _, lab = connected_components(a, directed=False)
+        return [int(v) for v in lab[:n]]
+    labels = list(range(n))
+
+    def root(i: int) -> int:
+        while labels[i] != i:
+            labels[i] = labels[labels[i]]
+            i = labels[i]
+        return i
+
+    for col in np.nonzero(g.sum(axis=0) >= 2)[0]:
+        rows = np.nonzero(g[:, col])[0]
+        r0 = root(int(rows[0]))
+        for r in rows[1:]:
+            labels[root(int(r))] = r0
+    return [root(i) for i in range(n)]
+
+
 def conflict_groups(track_ids: list[int], gated: np.ndarray) -> dict[int, frozenset[int]]:
     """Ambiguity group of every track (a singleton for an unambiguous track).
 
@@ -91,34 +127,20 @@ def conflict_groups(track_ids: list[int], gated: np.ndarray) -> dict[int, frozen
     if n == 0:
         return {}
     g = np.asarray(gated, dtype=bool)
-    # tracks i, l conflict when they share a detection: union-find over shared columns
-    labels = list(range(n))
-
-    def root(i: int) -> int:
-        while labels[i] != i:
-            labels[i] = labels[labels[i]]
-            i = labels[i]
-        return i
-
-    for col in np.nonzero(g.sum(axis=0) >= 2)[0]:
-        rows = np.nonzero(g[:, col])[0]
-        r0 = root(int(rows[0]))
-        for r in rows[1:]:
-            labels[root(int(r))] = r0
-    labels = [root(i) for i in range(n)]
+    labels = _components(g)
     crowded = g.sum(axis=1) >= 2
-    groups: dict[int, frozenset[int]] = {}
     members: dict[int, list[int]] = {}
     for i, lab in enumerate(labels):
-        members.setdefault(int(lab), []).append(track_ids[i])
+        members.setdefault(lab, []).append(track_ids[i])
+    shared = {lab: frozenset(m) for lab, m in members.items()}  # one set per group, not per track
+    groups: dict[int, frozenset[int]] = {}
     for i, lab in enumerate(labels):
-        m = members[int(lab)]
-        if len(m) == 1 and crowded[i]:
+        if len(members[lab]) == 1 and crowded[i]:
             # ≥ 2 candidates but no other track: still a sensitive moment (a newcomer may be
             # the one the track follows), marked by a group of itself and a sentinel
             groups[track_ids[i]] = frozenset((track_ids[i], -1))
         else:
-            groups[track_ids[i]] = frozenset(m)
+            groups[track_ids[i]] = shared[lab]
     return groups
 
 
