@@ -205,7 +205,8 @@ class Dictionary:
 
     def paint(self, weights: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """``A_F x`` (the foreground rows) for a sparse x: ndarray of shape (H, W)."""
-        return self.fill * self.foreground.paint(weights, positions)
+        painted: np.ndarray = self.fill * self.foreground.paint(weights, positions)
+        return painted
 
     def observation_vector(
         self,
