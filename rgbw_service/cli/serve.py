@@ -22,6 +22,7 @@ from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swappe
 from rgbw_service.serve.node import ROLE, ServeNode
 from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.serve.service import DEFAULT_IDENTITY_TTL_MS, Service
+from rgbw_service.site.capacity import grid_warning
 from rgbw_service.site.model import Site, load_site
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS
 from rgbw_service.stream.fuser import DEFAULT_SKEW_MS, DEFAULT_WAIT_MS
@@ -149,6 +150,9 @@ def check_arguments(args: argparse.Namespace) -> Site:
         )
     if args.model is not None and not args.model.is_file():
         raise InputError(f"--model {args.model}: no such file (a model from rgbw calibrate)")
+    slow = grid_warning(site) if info.family != "W only" else None
+    if slow is not None:  # a grid too fine for the method to keep up: said once, at start
+        log.warning("--method %s: %s", args.method, slow)
     return site
 
 

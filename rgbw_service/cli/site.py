@@ -32,6 +32,7 @@ from rgbw_service.site.calibrate import (
     rescale_P,
 )
 from rgbw_service.site.camera import camera_center
+from rgbw_service.site.capacity import grid_warning
 from rgbw_service.site.setup import check_plot_path, describe, plot_site, starter_site
 
 __all__ = ["Ask", "register", "run_calibrate", "run_init", "run_show", "spec_from_args"]
@@ -61,6 +62,9 @@ def run_init(ns: argparse.Namespace) -> int:
     parse_site(json.loads(text), source=str(out))  # what is written loads back
     _write(out, text)
     print(describe(site))
+    slow = grid_warning(site)
+    if slow is not None:
+        print(f"warning: {slow}", file=sys.stderr)
     print(f"wrote {out}", file=sys.stderr)
     return 0
 
@@ -135,6 +139,9 @@ def run_show(ns: argparse.Namespace) -> int:
     if ns.plot:
         check_plot_path(ns.plot)  # before anything is drawn
     print(describe(site))
+    slow = grid_warning(site)
+    if slow is not None:
+        print(f"warning: {slow}", file=sys.stderr)
     if ns.plot:
         print(f"wrote {plot_site(site, ns.plot)}", file=sys.stderr)
     return 0
