@@ -371,5 +371,8 @@ class Bridge:
         )
 
     def status_snapshot(self) -> dict[str, Any]:
-        """Counters for the Zenoh status queryable (cheap, thread-safe)."""
-        return {"health": "ok", **self.counters.snapshot()}
+        """Counters for the Zenoh status queryable (cheap, thread-safe): under ``counters``, as
+        the camera agent and rgbw-serve give theirs, and at top level as well (where the first
+        readers of the bridge's status found them; docs/protocol.md)."""
+        counters = self.counters.snapshot()
+        return {"health": "ok", **counters, "counters": dict(counters)}

@@ -99,6 +99,10 @@ def test_every_response_is_counted(bridge: tuple[AppClient, Any]) -> None:
     assert snap["requests"] == 5
     assert snap["refused_requests"] == {"401": 1, "404": 1, "405": 1}
     assert (snap["accepted_samples"], snap["rejected_items"]) == (1, 0)
+    assert snap["counters"] == {k: snap[k] for k in snap["counters"]}  # the same, nested too
+    assert set(snap["counters"]) == {
+        "requests", "accepted_samples", "rejected_items", "refused_requests"
+    }  # fmt: skip
 
 
 def test_an_unexpected_error_is_a_counted_500_in_the_documented_shape(
