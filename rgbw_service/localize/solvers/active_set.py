@@ -88,9 +88,11 @@ def _round(
 ) -> None:
     """One round of joins (and the leaves they cause) over the candidates ``cand``.
 
-    ``B`` (len(S₀) + len(cand), len(cand)) holds the candidates' Gram columns over the rows
-    S₀ (the free set at the round's start, in order) then the candidates; ``srow[i]`` is the
-    row of ``S[i]`` in B. ``state`` = [k, λ, events, updates since refresh], updated in place.
+    ``total`` NaN drops the sum constraint (λ = 0: the nonnegative least squares of
+    :func:`nonneg_least_squares`). ``B`` (len(S₀) + len(cand), len(cand)) holds the
+    candidates' Gram columns over the rows S₀ (the free set at the round's start, in order)
+    then the candidates; ``srow[i]`` is the row of ``S[i]`` in B. ``state`` = [k, λ, events,
+    updates since refresh], updated in place.
     """
     k = int(state[0])
     lam = state[1]
@@ -171,7 +173,7 @@ def _round(
             for i in range(k):
                 sp += p[i]
                 sd += d[i]
-            lam_new = (sp - total) / sd
+            lam_new = 0.0 if total != total else (sp - total) / sd  # NaN total: NNLS, λ = 0
             alpha = 2.0
             drop = -1
             for i in range(k):
@@ -268,10 +270,12 @@ def _solve(
     j0 = int(np.argmax(c0))
     one = np.array([j0], dtype=np.int64)
     gjj = gram_block_any(one, one, G, t, sub)[0, 0] + tau
-    S[0], x[0], c0s[0], Hs[0, 0], Hinv[0, 0] = j0, total, c0[j0], gjj, 1.0 / gjj
+    nnls = total != total  # NaN: no sum constraint, λ = 0 (the caller checked c0_j0 > 0)
+    x0 = c0[j0] / gjj if nnls else total
+    S[0], x[0], c0s[0], Hs[0, 0], Hinv[0, 0] = j0, x0, c0[j0], gjj, 1.0 / gjj
     p[0], d[0] = c0[j0] / gjj, 1.0 / gjj
-    # state: k, λ, events, updates since refresh; on S = {j0}: λ = c0_j0 − H_jj·N
-    state = np.array([1.0, c0[j0] - gjj * total, 0.0, 0.0])
+    # state: k, λ, events, updates since refresh; on S = {j0}: λ = c0_j0 − H_jj·N (NNLS: 0)
+    state = np.array([1.0, 0.0 if nnls else c0[j0] - gjj * total, 0.0, 0.0])
     free = np.zeros(n, dtype=np.bool_)
     top_i = np.zeros(batch, dtype=np.int64)
     top_v = np.zeros(batch)
@@ -291,7 +295,7 @@ def _solve(
                 status = 2
                 break
             _refresh(Hs, Hinv, c0s, p, d, k)
-            lam = (p[:k].sum() - total) / d[:k].sum()
+            lam = 0.0 if nnls else (p[:k].sum() - total) / d[:k].sum()
             for i in range(k):
                 x[i] = max(p[i] - lam * d[i], 0.0)
             state[1] = lam
@@ -343,6 +347,27 @@ def _solve(
     return S[:k].copy(), x[:k].copy(), state[1], int(state[2]), Hs[:k, :k].copy(), status
 
 
+def _active_set(
+    problem: QuadProblem, total: float, batch: int, max_events: int, name: str
+) -> tuple[np.ndarray, np.ndarray, float, float, int]:
+    """:func:`_solve` on ``problem`` (``total`` NaN: no sum constraint); (free atoms, x on them,
+    λ, ‖b − Ax‖², events), or RuntimeError naming ``name``."""
+    c0 = np.ascontiguousarray(problem.c0, dtype=np.float64)
+    data = kernel_data(problem)
+    assert data is not None
+    G, t, sub = data
+    tau = float(problem.ridge)
+    act, xa, lam, events, Hs, status = _solve(c0, total, tau, G, t, sub, batch, max_events)
+    if status == 1:
+        raise RuntimeError(f"{name}: no convergence after {max_events} joins/leaves")
+    if status == 2:
+        raise RuntimeError(f"{name}: the free set's system is too ill-conditioned")
+    xa = np.maximum(xa, 0.0)
+    Gs = Hs - tau * np.eye(act.size)
+    R = float(problem.bb - 2.0 * c0[act] @ xa + xa @ Gs @ xa)
+    return act, xa, float(lam), R, int(events)
+
+
 def sum_constrained(
     problem: QuadProblem, total: float, *, batch: int = 32, max_events: int = 20_000
 ) -> tuple[np.ndarray, np.ndarray, float, float, int]:
@@ -361,17 +386,20 @@ def sum_constrained(
     -------
     (free atoms (k,), x on them (k,), λ, ‖b − Ax‖², joins + leaves)
     """
+    return _active_set(problem, float(total), batch, max_events, "sum_constrained")
+
+
+def nonneg_least_squares(
+    problem: QuadProblem, *, batch: int = 32, max_events: int = 20_000
+) -> tuple[np.ndarray, np.ndarray, float, int]:
+    """``min ½‖b − Ax‖² + ½τ‖x‖²`` s.t. x ≥ 0 (no sum constraint) by the same method, λ = 0.
+
+    It is the end point of the BPDN path of :mod:`.homotopy` at λ = 0, where the path ends
+    when its target ε is out of reach (unique, as τ > 0). Same parameters as
+    :func:`sum_constrained`; returns (free atoms (k,), x on them (k,), ‖b − Ax‖², events).
+    """
     c0 = np.ascontiguousarray(problem.c0, dtype=np.float64)
-    data = kernel_data(problem)
-    assert data is not None
-    G, t, sub = data
-    tau = float(problem.ridge)
-    act, xa, lam, events, Hs, status = _solve(c0, float(total), tau, G, t, sub, batch, max_events)
-    if status == 1:
-        raise RuntimeError(f"sum_constrained: no convergence after {max_events} joins/leaves")
-    if status == 2:
-        raise RuntimeError("sum_constrained: the free set's system is too ill-conditioned")
-    xa = np.maximum(xa, 0.0)
-    Gs = Hs - tau * np.eye(act.size)
-    R = float(problem.bb - 2.0 * c0[act] @ xa + xa @ Gs @ xa)
-    return act, xa, float(lam), R, int(events)
+    if c0.size == 0 or float(c0.max()) <= 0.0:  # x = 0 is optimal: c0 − Hx ≤ 0 everywhere
+        return np.zeros(0, dtype=np.int64), np.zeros(0), float(problem.bb), 0
+    act, xa, _, R, events = _active_set(problem, np.nan, batch, max_events, "nonneg_least_squares")
+    return act, xa, R, events

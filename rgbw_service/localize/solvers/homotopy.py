@@ -12,7 +12,10 @@ or a stopping rule fires inside the segment. Both rules of the cascade are exact
 - ``target_sum`` N (Algorithm 1 step 1, ‖x‖₁ = N with x ≥ 0): ``1ᵀx`` is linear in t and strictly
   increasing; λ may go below zero (λ is the multiplier of the equality constraint).
 - ``target_residual`` ε (BPDN, step 3): ``‖b − Ax(t)‖²`` is a quadratic in t, decreasing; we stop
-  at its root ε², or at λ = 0 (the nonnegative least-squares end) if ε is out of reach.
+  at its root ε², or at λ = 0 (the nonnegative least-squares end) if ε is out of reach. A path
+  still short of ε after ``NNLS_AFTER`` segments gets that end point directly (by
+  :func:`.active_set.nonneg_least_squares`); if it misses ε too, it is the result, else the
+  path is followed on (an unreachable ε cost hundreds of segments more for the same point).
 
 Only Gram columns of atoms that become active are computed. The segment loop runs as one
 compiled call (:mod:`.path_kernel`, tested equal to the numpy loop ``_run_numpy`` kept here).
@@ -29,18 +32,25 @@ final λ get their exact correlation checked, and any violation re-runs on a lar
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
-from rgbw_service.localize.solvers.active_set import sum_constrained
+from rgbw_service.localize.solvers.active_set import nonneg_least_squares, sum_constrained
 from rgbw_service.localize.solvers.kernels import kernel_data
 from rgbw_service.localize.solvers.path_kernel import _stop_residual, run_path
 from rgbw_service.localize.solvers.problem import QuadProblem
 
 _TINY = 1e-12
+
+NNLS_AFTER = 50
+"""Segments of a BPDN path before its λ = 0 end point is checked directly (``nnls_after``).
+Measured on o-lasso's paths in rgbw-complete (12 people, 60 frames, 240 paths): 43 % never
+reach ε and ran 200–1000 segments to λ = 0 (120–240 ms each, 93 % of the time); the direct
+end point takes ~9 ms. 50 segments gave the least time of 0, 20, 50, 100 and 200 (docs)."""
 
 
 class ToleranceWarning(UserWarning):
@@ -99,6 +109,7 @@ def _run_numpy(
     eps_sq: float | None,
     lam_min: float,
     max_iter: int,
+    warn: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, float, float, bool, int]:
     """The homotopy on the atoms ``rows``; returns (active atoms, x_active, λ, R, reached, it)."""
     tau = problem.ridge
@@ -205,7 +216,7 @@ def _run_numpy(
     cols = buf[:, : len(act)]
     A = np.asarray(act, dtype=np.int64)
     R = float(bb - 2.0 * c0[A] @ x + x @ cols[A] @ x) if A.size else bb
-    if it >= max_iter and not reached:
+    if warn and it >= max_iter and not reached:
         warnings.warn(
             f"positive_homotopy: stopped after max_iter={max_iter} segments before its target",
             ToleranceWarning,
@@ -222,6 +233,7 @@ def _run(
     eps_sq: float | None,
     lam_min: float,
     max_iter: int,
+    warn: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, float, float, bool, int]:
     """:func:`_run_numpy` as one compiled call (:mod:`.path_kernel`) when the problem has
     closed-form tables or is small enough for a dense Gram matrix; same results."""
@@ -234,7 +246,13 @@ def _run(
     data = kernel_data(problem, dense_limit=2000)
     if data is None:
         return _run_numpy(
-            problem, rows, target_sum=target_sum, eps_sq=eps_sq, lam_min=lam_min, max_iter=max_iter
+            problem,
+            rows,
+            target_sum=target_sum,
+            eps_sq=eps_sq,
+            lam_min=lam_min,
+            max_iter=max_iter,
+            warn=warn,
         )
     if float(c0.max()) <= lam_min:
         return empty, np.zeros(0), float(c0.max()), bb, False, 0
@@ -252,7 +270,7 @@ def _run(
         tables,
         sub,
     )
-    if it >= max_iter and not reached:
+    if warn and it >= max_iter and not reached:
         warnings.warn(
             f"positive_homotopy: stopped after max_iter={max_iter} segments before its target",
             ToleranceWarning,
@@ -271,6 +289,7 @@ def positive_homotopy(
     max_iter: int = 1000,
     working: np.ndarray | None = None,
     algorithm: Literal["auto", "path"] = "auto",
+    nnls_after: int | None = NNLS_AFTER,
 ) -> HomotopyResult:
     """Follow the nonnegative Lasso path of ``problem`` to a stopping rule.
 
@@ -290,6 +309,12 @@ def positive_homotopy(
         computed directly by the active-set method of :mod:`.active_set` (the unique solution
         of the same strictly convex QP; ``screen`` and ``working`` are not needed there,
         ``n_iter`` counts its joins and leaves); ``"path"``: always follow the path
+    nnls_after : BPDN (``target_residual``, no ``lam_min``) with ``"auto"``: a path that has
+        not reached ε after this many segments is checked against its end point at λ = 0,
+        the nonnegative least-squares solution, computed directly (:mod:`.active_set`); if
+        that misses ε too, it is the result (``reached`` False, λ = 0: what the path reaches
+        after hundreds of segments more); otherwise the path is followed again up to
+        ``max_iter``. None (or a problem without ridge, τ = 0): always follow the path
 
     Returns
     -------
@@ -299,7 +324,6 @@ def positive_homotopy(
         raise ValueError("positive_homotopy: give exactly one of target_sum, target_residual")
     floor = lam_min if lam_min is not None else (-np.inf if target_sum is not None else 0.0)
     eps_sq = None if target_residual is None else float(target_residual) ** 2
-    c0 = problem.c0
     n = problem.n_atoms
     if n == 0:
         return HomotopyResult(np.zeros(0), 0.0, problem.bb, False, 0, 0)
@@ -312,16 +336,72 @@ def positive_homotopy(
         x = np.zeros(n)
         x[act] = xa
         return HomotopyResult(x, lam, R, True, events, n)
+    follow = functools.partial(
+        _follow,
+        problem,
+        target_sum=target_sum,
+        eps_sq=eps_sq,
+        floor=floor,
+        screen=screen,
+        working=working,
+    )
+    if (
+        algorithm == "auto"
+        and eps_sq is not None
+        and lam_min is None
+        and nnls_after is not None
+        and nnls_after < max_iter
+        and problem.ridge > 0  # the end point is unique (and its system well-posed) with τ > 0
+    ):
+        # BPDN: a path still short of ε after nnls_after segments may be one that ends at
+        # λ = 0 (ε out of reach); its end point, the NNLS solution, is then computed directly
+        r, capped = follow(max_iter=nnls_after, warn=False)
+        if not capped:
+            return r  # the same result as with max_iter: no round reached the budget
+        try:
+            act, xa, end_sq, events = nonneg_least_squares(problem)
+        except RuntimeError:  # not solved directly: the path finds it
+            end_sq = -1.0
+        if end_sq >= eps_sq:
+            x = np.zeros(n)
+            x[act] = xa
+            return HomotopyResult(x, 0.0, end_sq, False, r.n_iter + events, n)
+    return follow(max_iter=max_iter, warn=True)[0]
+
+
+def _follow(
+    problem: QuadProblem,
+    *,
+    target_sum: float | None,
+    eps_sq: float | None,
+    floor: float,
+    screen: float,
+    working: np.ndarray | None,
+    max_iter: int,
+    warn: bool,
+) -> tuple[HomotopyResult, bool]:
+    """The path of :func:`positive_homotopy` with screening (module text); also whether a
+    round stopped at ``max_iter`` short of its target."""
+    c0 = problem.c0
+    n = problem.n_atoms
     theta = screen * float(c0.max()) if screen > 0 else -np.inf
     total = 0
+    capped = False
     gram_dot = getattr(problem, "gram_dot", None)
     ws = None if working is None else np.unique(np.asarray(working, dtype=np.int64))
     while True:
         rows = np.flatnonzero(c0 >= theta) if ws is None else ws
         act, xa, lam, R, reached, it = _run(
-            problem, rows, target_sum=target_sum, eps_sq=eps_sq, lam_min=floor, max_iter=max_iter
+            problem,
+            rows,
+            target_sum=target_sum,
+            eps_sq=eps_sq,
+            lam_min=floor,
+            max_iter=max_iter,
+            warn=warn,
         )
         total += it
+        capped = capped or (it >= max_iter and not reached)
         if rows.size == n:
             break
         if ws is not None:
@@ -352,4 +432,4 @@ def positive_homotopy(
             theta = -np.inf
     x = np.zeros(n)
     x[act] = xa
-    return HomotopyResult(x, float(lam), float(R), bool(reached), total, int(rows.size))
+    return HomotopyResult(x, float(lam), float(R), bool(reached), total, int(rows.size)), capped

@@ -1,0 +1,116 @@
+"""BPDN paths that cannot reach ε end at λ = 0, the nonnegative least-squares solution, which
+:func:`positive_homotopy` computes directly once a path runs past ``nnls_after`` segments
+(``active_set.nonneg_least_squares``): the same result as following the path, much sooner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import nnls
+
+from rgbw_service.localize.dictionary import Dictionary
+from rgbw_service.localize.foreground import build_foreground_atoms
+from rgbw_service.localize.solvers.active_set import nonneg_least_squares
+from rgbw_service.localize.solvers.homotopy import NNLS_AFTER, positive_homotopy
+from rgbw_service.localize.solvers.problem import DenseProblem, ScaledProblem
+from rgbw_service.site.default import default_site
+from rgbw_service.site.grid import GroundGrid
+
+
+def _data(seed: int, n_rows: int, n_atoms: int) -> tuple[np.ndarray, np.ndarray]:
+    """A sparse nonnegative A (n_rows, n_atoms) and b (n_rows,)."""
+    rng = np.random.default_rng(seed)
+    A = (rng.random((n_rows, n_atoms)) < 0.3) * rng.random((n_rows, n_atoms))
+    b = (rng.random(n_rows) < 0.6) * rng.random(n_rows)
+    return A, b
+
+
+def _dense(seed: int, n_rows: int, n_atoms: int, tau: float) -> DenseProblem:
+    return DenseProblem.from_matrix(*_data(seed, n_rows, n_atoms), ridge=tau)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    n_rows=st.integers(4, 50),
+    n_atoms=st.integers(2, 70),
+    tau=st.sampled_from([1e-3, 1e-2, 0.5]),
+)
+def test_nonneg_least_squares_is_scipys_nnls_of_the_ridge_system(
+    seed: int, n_rows: int, n_atoms: int, tau: float
+) -> None:
+    A, b = _data(seed, n_rows, n_atoms)
+    act, xa, res_sq, _ = nonneg_least_squares(DenseProblem.from_matrix(A, b, ridge=tau))
+    x = np.zeros(n_atoms)
+    x[act] = xa
+    # optimal: the KKT conditions hold (c = Aᵀb − (AᵀA + τI)x is 0 on the support, ≤ 0 off it)
+    c = A.T @ b - (A.T @ A + tau * np.eye(n_atoms)) @ x
+    assert np.all(x >= 0)
+    assert np.abs(c[x > 0]).max(initial=0.0) <= 1e-9 and c[x == 0].max(initial=0.0) <= 1e-9
+    assert res_sq == pytest.approx(float(np.sum((b - A @ x) ** 2)), rel=1e-9, abs=1e-12)
+    # and at least as good as scipy's NNLS of the stacked system [A; √τ I] x ≈ [b; 0]
+    want, _ = nnls(np.vstack([A, np.sqrt(tau) * np.eye(n_atoms)]), np.r_[b, np.zeros(n_atoms)])
+
+    def f(z: np.ndarray) -> float:
+        return float(0.5 * np.sum((b - A @ z) ** 2) + 0.5 * tau * z @ z)
+
+    assert f(x) <= f(want) + 1e-12
+
+
+def test_nothing_to_fit_gives_zero() -> None:
+    p = DenseProblem(np.eye(3), np.array([-1.0, 0.0, -2.0]), bb=4.0, ridge=0.1)
+    act, xa, res_sq, events = nonneg_least_squares(p)
+    assert act.size == xa.size == events == 0 and res_sq == 4.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), rel_eps=st.floats(0.0, 0.9), after=st.integers(0, 6))
+def test_the_shortcut_gives_the_paths_result(seed: int, rel_eps: float, after: int) -> None:
+    """Reachable or not, with the end point checked after ``after`` segments or never."""
+    p = _dense(seed, 40, 60, 1e-3)
+    eps = rel_eps * np.sqrt(p.bb)
+    path = positive_homotopy(p, target_residual=eps, nnls_after=None)
+    fast = positive_homotopy(p, target_residual=eps, nnls_after=after)
+    assert fast.reached == path.reached
+    np.testing.assert_allclose(fast.x, path.x, atol=1e-8)
+    assert fast.residual_sq == pytest.approx(path.residual_sq, rel=1e-8, abs=1e-12)
+    if not fast.reached:
+        assert fast.lam == 0.0 and path.lam == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def foreground_dictionary() -> Dictionary:
+    site = default_site(step=0.4)
+    fg = build_foreground_atoms(site.cameras[0], site.person, GroundGrid(site.ground))
+    return Dictionary(fg, None, fill=0.6)
+
+
+@pytest.mark.parametrize("scaled", [False, True])
+def test_on_the_dictionary_an_unreachable_eps_ends_at_the_nnls_point(
+    foreground_dictionary: Dictionary, scaled: bool
+) -> None:
+    """A mask no set of rectangles explains within ε (o-lasso's rounds: ``scaled``)."""
+    d = foreground_dictionary
+    rng = np.random.default_rng(5)
+    F = rng.random(d.foreground.shape) < 0.35  # speckle: out of reach for rectangles
+    prob = d.problem(F.astype(float), None, (0,))
+    if scaled:
+        prob = ScaledProblem(prob, rng.uniform(0.2, 2.0, prob.n_atoms))  # type: ignore[assignment]
+    eps = 0.05 * np.sqrt(prob.bb)
+    path = positive_homotopy(prob, target_residual=eps, nnls_after=None)
+    fast = positive_homotopy(prob, target_residual=eps)
+    assert path.n_iter > NNLS_AFTER  # the case the shortcut is for
+    assert not path.reached and not fast.reached and fast.lam == 0.0
+    np.testing.assert_allclose(fast.x, path.x, atol=1e-7)
+    assert fast.residual_sq == pytest.approx(path.residual_sq, rel=1e-9)
+
+
+def test_without_ridge_the_path_is_followed() -> None:
+    """τ = 0: the NNLS point may not be unique, so the shortcut is not taken."""
+    p = DenseProblem.from_matrix(*_data(7, 30, 40), ridge=0.0)
+    path = positive_homotopy(p, target_residual=0.0, nnls_after=None)
+    fast = positive_homotopy(p, target_residual=0.0, nnls_after=0)
+    assert fast.n_iter == path.n_iter
+    np.testing.assert_array_equal(fast.x, path.x)
