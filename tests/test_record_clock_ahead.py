@@ -2,13 +2,16 @@
 
 One gateway an hour ahead moved the reorder buffer's horizon an hour on: every other message
 was then written at once in arrival order and any slightly out-of-order one was dropped as late.
+A gateway a few seconds ahead did the same on a smaller scale; so did one behind, the other way.
 """
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from rgbw_service.cli import record as record_cli
@@ -99,3 +102,49 @@ def test_a_pause_in_a_fast_replay_is_no_clock_ahead(tmp_path: Path) -> None:
         rec.add(*_rss(t))
     rec.close()
     assert rec.counters == {"written": len(times)}
+
+
+def _two_publishers(tmp_path: Path, offset_ms: int) -> Recorder:
+    """A phone every 100 ms delivered 0–300 ms late (so out of order), and a gateway every
+    200 ms whose clock is ``offset_ms`` off the recorder's; 60 s."""
+    rng = np.random.default_rng(0)
+    events = [
+        (NOW + 100 * k + int(rng.integers(0, 300)), "aa:bb", NOW + 100 * k) for k in range(600)
+    ]
+    events += [
+        (NOW + 200 * k + int(rng.integers(0, 50)), "gw", NOW + 200 * k + offset_ms)
+        for k in range(300)
+    ]
+    clock = [NOW]
+    rec = Recorder(tmp_path / "r", default_site(), reorder_ms=2000, clock=lambda: clock[0])
+    for arrival, device, t in sorted(events):
+        clock[0] = arrival
+        rec.add(*_rss(t, device))
+    rec.close()
+    return rec
+
+
+@pytest.mark.parametrize("offset_ms", [3000, 9000, -1500, -5000])
+def test_a_publisher_seconds_off_makes_no_other_message_late(
+    tmp_path: Path, offset_ms: int
+) -> None:
+    """A gateway 3 s ahead made 583 of the phone's 600 messages late: the horizon followed
+    the newest capture time of all. It follows the slowest active key now."""
+    rec = _two_publishers(tmp_path, offset_ms)
+    assert rec.counters == {"written": 900}
+    times = _times(tmp_path / "r")
+    assert [t for d, t in times if d == "aa:bb"] == [NOW + 100 * k for k in range(600)]
+    assert [t for _, t in times] == sorted(t for _, t in times)
+
+
+def test_a_late_message_is_logged_once_per_key(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    rec = Recorder(tmp_path / "r", default_site(), reorder_ms=0, clock=lambda: NOW)
+    with caplog.at_level(logging.WARNING):
+        for t in (NOW, NOW - 10, NOW - 20, NOW - 30):
+            rec.add(*_rss(t))
+    rec.close()
+    assert rec.counters == {"written": 1, "late": 3}
+    (line,) = [r.getMessage() for r in caplog.records if "older than" in r.getMessage()]
+    assert line.endswith("further late ones of this key are only counted")

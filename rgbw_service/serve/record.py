@@ -10,8 +10,15 @@ and an input (foreground or RSS) that fails :func:`~rgbw_service.recording.reade
 (its key, layout, or a mask of another size than the site's camera). Recorded outputs are checked
 for ``t`` only, as readers do.
 
-**Clocks.** The buffer is flushed up to the newest capture time taken in, less ``reorder_ms``.
-A message stamped more than ``skew_ms`` (the live fuser's
+**Clocks.** The buffer is flushed up to the newest capture time of the *slowest* active key,
+less ``reorder_ms``: of the keys heard within the last :data:`ACTIVE_MS` (or ``2 × reorder_ms``,
+whichever is longer) of the wall clock, the least of their newest capture times, leaving out
+keys more than ``skew_ms`` behind the newest one (a publisher that far behind is broken: its
+messages are late). With the newest capture time of all, one publisher whose clock was a few
+seconds ahead (within ``skew_ms``) moved the horizon on by as much, and the others' messages,
+arriving a little out of order, were dropped as late: 583 of 600 with a gateway 3 s ahead. A
+publisher behind the others by less than ``skew_ms`` now delays the writing by as much, and
+nothing is lost. A message stamped more than ``skew_ms`` (the live fuser's
 :data:`~rgbw_service.stream.fuser.DEFAULT_SKEW_MS`, 10 s) after the recorder's clock is counted
 as ``future``, logged (the first of each key) and not written: one publisher whose clock is an
 hour ahead would otherwise move that horizon an hour on, so that every other message was written
@@ -56,8 +63,15 @@ from rgbw_service.wire.codec import unpack
 log = logging.getLogger(__name__)
 
 _LOGGED_KEYS = 100
-"""Keys whose first ``future`` message is logged (the others are only counted), so that a
-gateway ahead hearing many devices does not grow the set without bound."""
+"""Keys whose first ``future`` (or ``late``) message is logged (the others are only counted),
+so that a gateway ahead hearing many devices does not grow the set without bound."""
+
+ACTIVE_MS = 2000
+"""A key heard within this long of the wall clock (or ``2 × reorder_ms``) holds the flush
+horizon back to its newest capture time (module docstring, *Clocks*)."""
+
+_FORGET_MS = 60_000
+"""Keys not heard for this long are forgotten (the per-key table stays small)."""
 
 
 def wall_ms() -> int:
@@ -97,6 +111,10 @@ class Recorder:
         self._newest_t: int | None = None
         self._newest_at = 0  # the clock when the message at ``_newest_t`` arrived, ms
         self._future_keys: set[str] = set()  # keys whose first future message was logged
+        self._late_keys: set[str] = set()  # keys whose first late message was logged
+        self._keys: dict[str, tuple[int, int]] = {}  # key → (newest t, wall when it came)
+        self._active_ms = max(ACTIVE_MS, 2 * reorder_ms)
+        self._forgot_at = 0  # wall clock of the last pruning of ``_keys``
         self.error: RecordingError | None = None
         """The write failure that ended the recording (see the module docstring), or None."""
 
@@ -128,9 +146,15 @@ class Recorder:
             return
         if self._written_t is not None and t < self._written_t:
             self.counters["late"] += 1
-            log.warning(
-                "not recorded: %s at t=%d is older than the written t=%d", key, t, self._written_t
-            )
+            if key not in self._late_keys and len(self._late_keys) < _LOGGED_KEYS:
+                self._late_keys.add(key)
+                log.warning(
+                    "not recorded: %s at t=%d is older than the written t=%d; further late "
+                    "ones of this key are only counted",
+                    key,
+                    t,
+                    self._written_t,
+                )
             return
         wall = self.clock()
         now = self._now_ms(wall)
@@ -155,7 +179,22 @@ class Recorder:
         heapq.heappush(self._heap, (t, self._seq, key, payload))
         if self._newest_t is None or t >= self._newest_t:
             self._newest_t, self._newest_at = t, wall
-        self._flush(self._newest_t - self.reorder_ms)
+        last = self._keys.get(key)
+        self._keys[key] = (t if last is None else max(t, last[0]), wall)
+        self._flush(self._horizon(wall) - self.reorder_ms)
+
+    def _horizon(self, wall: int) -> int:
+        """The newest capture time of the slowest active key (module docstring, *Clocks*)."""
+        assert self._newest_t is not None
+        if wall - self._forgot_at > _FORGET_MS:
+            self._keys = {k: v for k, v in self._keys.items() if wall - v[1] <= _FORGET_MS}
+            self._forgot_at = wall
+        behind = self._newest_t - self.skew_ms
+        slowest = self._newest_t
+        for t, at in self._keys.values():
+            if t < slowest and t >= behind and wall - at <= self._active_ms:
+                slowest = t
+        return slowest
 
     def _flush(self, upto: float) -> None:
         while self._heap and self._heap[0][0] <= upto:
