@@ -71,3 +71,10 @@ def test_an_unregistered_name_is_an_error_not_a_missing_row(tmp_path: Path) -> N
 
     with pytest.raises(InputError, match="unknown localization method 'gone'"):
         evaluate_methods([Recording(rec)], tmp_path / "no-model.json", ("gone",), 5, "t")
+
+
+def test_a_method_the_paper_has_no_figure_for_prints_a_dash_not_nan() -> None:
+    from rgbw_service.experiments.localization import _pct
+
+    assert _pct(float("nan")) == "      —" and _pct(None) == "      —"
+    assert _pct(45.6) == "  45.6%" and len(_pct(100.0)) == 7

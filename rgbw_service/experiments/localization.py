@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -251,10 +252,17 @@ def run_table1(args: argparse.Namespace) -> int:
     for r in rows:
         print(
             f"{r['family']:10s} {r['method']:15s} {r['recall']:6.1f}% {r['precision']:6.1f}%   "
-            f"{r['paper_recall']:6.1f}% {r['paper_precision']:6.1f}%   "
+            f"{_pct(r['paper_recall'])} {_pct(r['paper_precision'])}   "
             f"{r['recall_0.5m']:6.1f}% {r['precision_0.5m']:6.1f}%"
         )
     return 0
+
+
+def _pct(v: object) -> str:
+    """A percentage in a 7-wide column; ``—`` where the paper has no figure (not ``nan%``)."""
+    if not isinstance(v, (int, float)) or math.isnan(v):
+        return f"{'—':>7s}"
+    return f"{v:6.1f}%"
 
 
 def run_table2(args: argparse.Namespace) -> int:
@@ -295,7 +303,7 @@ def run_table2(args: argparse.Namespace) -> int:
     for r in rows:
         print(
             f"{r['w_fraction']:9.0%} {r['method']:15s} {r['recall']:6.1f}% "
-            f"{r['precision']:6.1f}%   {r['paper_recall']:6.1f}% {r['paper_precision']:6.1f}%"
+            f"{r['precision']:6.1f}%   {_pct(r['paper_recall'])} {_pct(r['paper_precision'])}"
         )
     return 0
 
