@@ -78,3 +78,17 @@ def test_a_method_the_paper_has_no_figure_for_prints_a_dash_not_nan() -> None:
 
     assert _pct(float("nan")) == "      —" and _pct(None) == "      —"
     assert _pct(45.6) == "  45.6%" and len(_pct(100.0)) == 7
+
+
+def test_fig7_columns_line_up_whatever_the_method_names(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    long = "qa-a-rather-long-method-name"
+    reg = dict(registry.available())
+    reg[long] = MethodInfo(long, "the floor's centre", False, lambda s, m: _Centre())
+    monkeypatch.setattr(registry, "_REGISTRY", reg)
+    argv = ["experiment", "fig7", "--counts", "2", "--seconds", "1", "--seeds", "11"]
+    argv += ["--calibration-seconds", "20", "--extra-methods", long, "--workdir", str(tmp_path)]
+    assert main(argv) == 0
+    table = capsys.readouterr().out.strip().splitlines()[1:]  # the header row, then a row each
+    assert table[-1].startswith(long) and len({len(line) for line in table}) == 1

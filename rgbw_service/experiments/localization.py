@@ -331,9 +331,10 @@ def run_fig7(args: argparse.Namespace) -> int:
         print(json.dumps(json_safe({"config": _cfg(args), "points": points}), indent=2))
         return 0
     print(f"Fig. 7 — recall / precision against the number of people, seeds {args.seeds}")
-    print(f"{'method':10s} " + " ".join(f"{n:>11d}" for n in args.counts))
+    w = max([len("method"), *map(len, points)])  # the longest method name (a plugin's too)
+    print(f"{'method':{w}s} " + " ".join(f"{n:>11d}" for n in args.counts))
     for k, pts in points.items():
-        print(f"{k:10s} " + " ".join(f"{p['recall']:5.1f}/{p['precision']:5.1f}" for p in pts))
+        print(f"{k:{w}s} " + " ".join(f"{p['recall']:5.1f}/{p['precision']:5.1f}" for p in pts))
     return 0
 
 
