@@ -23,7 +23,7 @@ from rgbw_service.camera.subtract import ForegroundExtractor
 from rgbw_service.cli.camera import run as camera_run
 from rgbw_service.cli.main import build_parser
 from rgbw_service.methods import registry
-from rgbw_service.serve.engine import LocalizerEngine
+from rgbw_service.serve.engine import LocalizerEngine, warm_up
 from rgbw_service.serve.node import ServeNode
 from rgbw_service.serve.service import Service
 from rgbw_service.sim import SimConfig, clean_masks, render_video
@@ -143,6 +143,9 @@ def test_video_agent_serve_occupancy(video: Path) -> None:
             keys.occupancy("lab"), lambda s: got.append(s.payload.to_bytes())
         )
         engine = LocalizerEngine(registry.build(method, SITE, None))
+        # as rgbw-serve does before it is announced: numba's kernels are compiled (with a cold
+        # cache, the least-squares one took ≈ 20 s of the first busy frame)
+        warm_up(lambda: LocalizerEngine(registry.build(method, SITE, None)), SITE)
         svc = Service(SITE, engine, ZenohPublisher(serve), wait_ms=50)
         node = ServeNode(serve, svc, ident="live")
         svc.start()

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 from rgbw_service.recording.reader import Recording
 from rgbw_service.serve.engine import LocalizerEngine, TrackingEngine, build_engine, warm_up
@@ -49,3 +52,23 @@ def test_warm_up_of_the_cascade_leaves_the_daemons_engine_untouched() -> None:
     assert isinstance(engine, TrackingEngine)
     warm_up(lambda: build_engine(site, method="cascade", model=model), site)
     assert engine.w.last is None and engine.swaps == 0
+
+
+def test_warm_up_reaches_the_least_squares_end_point_of_o_lasso(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Its solver is compiled on first use (≈ 20 s with a cold numba cache): in the warm-up,
+    not in the daemon's first busy frame (a live test timed out on it)."""
+    from rgbw_service.localize.solvers import homotopy
+
+    calls: list[int] = []
+    real = homotopy.nonneg_least_squares
+
+    def counted(problem: Any, **kw: Any) -> Any:
+        calls.append(problem.n_atoms)
+        return real(problem, **kw)
+
+    monkeypatch.setattr(homotopy, "nonneg_least_squares", counted)
+    site = Recording(DATA / "recording").site
+    warm_up(lambda: build_engine(site, method="o-lasso", model=None), site)
+    assert calls

@@ -288,7 +288,8 @@ def warm_up(
     frames: int = 8,
 ) -> float:
     """Run a throwaway engine from ``make_engine`` (built like the daemon's) on a few
-    synthetic frames — person-sized blobs (a few, then a crowd), seen with and without
+    synthetic frames — person-sized blobs (a few, then a crowd, then speckle that no crowd
+    explains), seen with and without
     devices heard by every antenna — so that the daemon's first real frames do not pay for what is
     loaded on first use (numba's cached kernels, first calls into scipy); returns the seconds
     spent.
@@ -309,6 +310,9 @@ def warm_up(
             y, x = int(rng.integers(h // 3, h - bh)), int(rng.integers(0, w - bw))
             mask[y : y + bh, x : x + bw] = True
         masks.append(mask)
+    # and a mask no set of people explains (speckle): the BPDN paths of o-lasso-like methods
+    # end at their least-squares point, whose solver is compiled on first use (≈ 20 s cold)
+    masks.append(rng.random((h, w)) < 0.3)
     t0 = 1_000_000  # 1970: far from any live time
     for k in range(frames):
         t = t0 + 67 * k
@@ -321,5 +325,5 @@ def warm_up(
             )
             for j in range(heard)
         )
-        engine.process(FrameBundle(t, cam.id, masks[(k // 2) % 2], rss))
+        engine.process(FrameBundle(t, cam.id, masks[(k // 2) % len(masks)], rss))
     return time.perf_counter() - start
