@@ -39,14 +39,14 @@ def test_cells_and_steps_that_grid_the_area() -> None:
     g = Ground(x_min=0, x_max=40, y_min=0, y_max=30, step=0.1)
     assert cells(g) == 120_000 and cells(g, 0.25) == 19_200
     assert grids(g, 0.25) and grids(g, 0.2) and not grids(g, 0.15) and not grids(g, 0.3)
-    assert coarser_step(g, share=1.0) == 0.25  # 0.125: 76 800, 0.2: 30 000 cells
-    assert coarser_step(g, share=0.5) == 0.2  # half the cells seen: 15 000 at 0.2 m
+    assert coarser_step(g, share=1.0) == 0.2  # 0.125: 76 800 cells, 0.2: 30 000
+    assert coarser_step(g, share=0.3) == 0.125  # 30 % of the cells seen: 23 040 at 0.125 m
     assert coarser_step(Ground(x_min=0, x_max=7, y_min=0, y_max=7, step=1.0), 1.0) is None
 
 
 def test_the_default_site_and_a_coarse_hall_are_not_warned_of(tmp_path: Path) -> None:
     assert grid_warning(default_site()) is None
-    hall = load_site(_hall(tmp_path, "0.25"))
+    hall = load_site(_hall(tmp_path, "0.2"))
     assert max(seen_cells(hall).values()) <= REALTIME_CELLS
     assert grid_warning(hall) is None
 
@@ -61,7 +61,7 @@ def test_site_init_and_show_warn_of_a_fine_grid_and_name_a_step_that_keeps_up(
     for err in (init_err, show.err):
         (line,) = [x for x in err.splitlines() if x.startswith("warning: grid:")]
         assert "camera cam0 sees 119 521 of the 120 000 cells of 0.1 m" in line
-        assert "a grid step of 0.25 m (19 123 cells seen) keeps them real-time" in line
+        assert "a grid step of 0.2 m (29 880 cells seen) keeps them real-time" in line
     assert "warning" not in show.out  # stdout stays the description
     small = _hall(tmp_path, "0.5")
     capsys.readouterr()

@@ -3,9 +3,10 @@
 The sparse RGB-W localizers (``cascade``, ``rgbw-complete``, ``o-lasso``, …) have one candidate
 point per grid cell the camera sees, and their cost per frame grows faster than the number of
 those cells. Measured (cascade, 12 people, 40 × 30 m hall, one 160 × 120 camera, 55 frames,
-median / 90th percentile CPU per frame; docs/site.md): 19 200 cells 34 / 69 ms, 30 000 cells
-57 / 171 ms, 120 000 cells 2.0 / 5.4 s, against 10 / 20 ms for the default site's 6 400. At 15
-frames/s a frame has 67 ms. ``ring-only`` reads no dictionary: 7 ms at 120 000 cells.
+median / 90th percentile CPU per frame; docs/site.md): 19 200 cells 14 / 21 ms, 30 000 cells
+18 / 23 ms, 76 800 cells 97 / 134 ms, 120 000 cells 201 / 323 ms (a 24 × 20 m hall, 48 000
+cells: 82 / 138 ms), against 10 / 13 ms for the default site's 6 400. At 15 frames/s a frame
+has 67 ms. ``ring-only`` reads no dictionary: 7 ms at 120 000 cells.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 from rgbw_service.site.camera import ground_coverage
 from rgbw_service.site.model import Ground, Site
 
-REALTIME_CELLS = 20_000
+REALTIME_CELLS = 30_000
 """Above this many cells seen by one camera, the sparse localizers fall behind 15 frames/s."""
 
 STEPS = (0.1, 0.125, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.75, 1.0, 1.5, 2.0)
@@ -74,8 +75,8 @@ def grid_warning(site: Site) -> str | None:
     return (
         f"grid: camera {camera} sees {_n(most)} of the {_n(total)} cells of "
         f"{site.ground.step:g} m; above {_n(REALTIME_CELLS)} the sparse localizers (cascade, "
-        "rgbw-complete, …) fall behind 15 frames/s (30 000 cells: 57 ms per frame, 120 000: "
-        f'2 s); {advice}; ring-only is not affected (docs/site.md, "Grid size and speed")'
+        "rgbw-complete, …) fall behind 15 frames/s (48 000 cells: 82 ms per frame, 120 000: "
+        f'0.2 s); {advice}; ring-only is not affected (docs/site.md, "Grid size and speed")'
     )
 
 
