@@ -179,7 +179,8 @@ def test_the_access_log_shows_no_token(
     assert b"server:" not in got.lower()  # no Server header (uvicorn's default names itself)
     text = "\n".join(f"{r.getMessage()} {r.args}" for r in caplog.records)
     assert PHONE in text  # the access log line was captured
-    assert TOKEN not in text and TOKEN.split("_")[2] not in text
+    secret = TOKEN.split("_", 2)[2]  # pbt_<id>_<secret>: the secret may itself hold "_"
+    assert TOKEN not in text and secret and secret not in text
 
 
 def test_a_client_that_goes_away_mid_body_is_no_internal_error(
@@ -275,8 +276,9 @@ def test_token_add_prints_the_secret_on_stdout_only(
     assert main(["token", "add", "--tokens", str(path), "--name", "a", "--site", "lab"]) == 0
     out, err = capsys.readouterr()
     secret = out.strip()
-    assert secret.startswith("pbt_") and secret not in err and secret.split("_")[2] not in err
-    assert secret.split("_")[2] not in path.read_text()
+    key = secret.split("_", 2)[2]  # the secret part may itself hold "_"
+    assert secret.startswith("pbt_") and secret not in err and key and key not in err
+    assert key not in path.read_text()
 
 
 @pytest.mark.parametrize(
