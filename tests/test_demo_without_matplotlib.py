@@ -51,3 +51,9 @@ def test_a_short_demo_runs_to_its_figures_without_matplotlib(tmp_path: Path) -> 
     )
     assert res["pictures"] == [] and not out.exists()
     assert res["live"]["frames"] > 0 and res["offline"]["frames"] > 0
+
+
+def test_the_console_says_dash_not_nan_before_anything_is_detected() -> None:
+    from rgbw_service.demo.live import _share
+
+    assert _share(float("nan")) == "     —" and _share(0.5) == " 50.0%"

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -145,6 +146,11 @@ def run_demo(
     return _finish(rec, method, model_path, score, service, last, out, draw=pictures)
 
 
+def _share(v: float) -> str:
+    """A share as a 6-wide percentage, ``—`` while undefined (nothing detected or no truth yet)."""
+    return f"{'—':>6s}" if math.isnan(v) else f"{v:6.1%}"
+
+
 def _lines(score: LiveScore, service: Service, seconds: float) -> list[str]:
     with score.lock:
         t = score.tally
@@ -154,7 +160,7 @@ def _lines(score: LiveScore, service: Service, seconds: float) -> list[str]:
     return [
         f"frames {t.frames:5d}  people seen {seen:3d} ({dev} with a device)  devices heard "
         f"{c.get('rss_received', 0)} samples",
-        f"live recall {t.recall:6.1%}  precision {t.precision:6.1%}  (1 m, vs truth)",
+        f"live recall {_share(t.recall)}  precision {_share(t.precision)}  (1 m, vs truth)",
         f"latency p50 {_pct(lat, 50):6.1f} ms  p99 {_pct(lat, 99):6.1f} ms  "
         f"frames skipped {c.get('frames_skipped', 0)}  invalid {c.get('invalid', 0)}",
     ]
