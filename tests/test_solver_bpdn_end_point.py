@@ -114,3 +114,12 @@ def test_without_ridge_the_path_is_followed() -> None:
     fast = positive_homotopy(p, target_residual=0.0, nnls_after=0)
     assert fast.n_iter == path.n_iter
     np.testing.assert_array_equal(fast.x, path.x)
+
+
+def test_a_path_stopped_at_max_iter_warns_once_at_the_callers_line() -> None:
+    from rgbw_service.localize.solvers.homotopy import ToleranceWarning
+
+    p = _dense(3, 40, 60, 1e-3)
+    with pytest.warns(ToleranceWarning, match="max_iter=3") as caught:
+        r = positive_homotopy(p, target_residual=0.0, max_iter=3, nnls_after=None)
+    assert not r.reached and len(caught) == 1 and caught[0].filename == __file__

@@ -33,6 +33,7 @@ from rgbw_service.site.calibrate import (
 )
 from rgbw_service.site.camera import camera_center
 from rgbw_service.site.capacity import grid_warning
+from rgbw_service.site.model import Site
 from rgbw_service.site.setup import check_plot_path, describe, plot_site, starter_site
 
 __all__ = ["Ask", "register", "run_calibrate", "run_init", "run_show", "spec_from_args"]
@@ -50,6 +51,13 @@ def _write(out: Path, text: str, flag: str = "--out") -> None:
         ) from None
 
 
+def _warn_of_grid(site: Site) -> None:
+    """On stderr, a grid finer than the sparse localizers keep up with (``site/capacity.py``)."""
+    slow = grid_warning(site)
+    if slow is not None:
+        print(f"warning: {slow}", file=sys.stderr)
+
+
 # -- commands ---------------------------------------------------------------------------------
 def run_init(ns: argparse.Namespace) -> int:
     out = check_out(ns.out, force=ns.force)  # before any question is asked
@@ -62,9 +70,7 @@ def run_init(ns: argparse.Namespace) -> int:
     parse_site(json.loads(text), source=str(out))  # what is written loads back
     _write(out, text)
     print(describe(site))
-    slow = grid_warning(site)
-    if slow is not None:
-        print(f"warning: {slow}", file=sys.stderr)
+    _warn_of_grid(site)
     print(f"wrote {out}", file=sys.stderr)
     return 0
 
@@ -139,9 +145,7 @@ def run_show(ns: argparse.Namespace) -> int:
     if ns.plot:
         check_plot_path(ns.plot)  # before anything is drawn
     print(describe(site))
-    slow = grid_warning(site)
-    if slow is not None:
-        print(f"warning: {slow}", file=sys.stderr)
+    _warn_of_grid(site)
     if ns.plot:
         print(f"wrote {plot_site(site, ns.plot)}", file=sys.stderr)
     return 0

@@ -74,6 +74,14 @@ _FORGET_MS = 60_000
 """Keys not heard for this long are forgotten (the per-key table stays small)."""
 
 
+def _warn_once(logged: set[str], key: str, message: str, *args: object) -> None:
+    """Log ``message`` (``key`` first among its arguments) for the first message of ``key``
+    only, and for the first :data:`_LOGGED_KEYS` keys: one line per key, not per message."""
+    if key not in logged and len(logged) < _LOGGED_KEYS:
+        logged.add(key)
+        log.warning(message, key, *args)
+
+
 def wall_ms() -> int:
     """The wall clock, UNIX ms (the recorder's default clock)."""
     return time.time_ns() // 1_000_000
@@ -146,15 +154,14 @@ class Recorder:
             return
         if self._written_t is not None and t < self._written_t:
             self.counters["late"] += 1
-            if key not in self._late_keys and len(self._late_keys) < _LOGGED_KEYS:
-                self._late_keys.add(key)
-                log.warning(
-                    "not recorded: %s at t=%d is older than the written t=%d; further late "
-                    "ones of this key are only counted",
-                    key,
-                    t,
-                    self._written_t,
-                )
+            _warn_once(
+                self._late_keys,
+                key,
+                "not recorded: %s at t=%d is older than the written t=%d; further late ones of "
+                "this key are only counted",
+                t,
+                self._written_t,
+            )
             return
         wall = self.clock()
         now = self._now_ms(wall)
@@ -163,17 +170,15 @@ class Recorder:
         # pause of the replay
         if t > now + self.skew_ms and now - wall <= self.skew_ms:
             self.counters["future"] += 1
-            # one line per key (the first _LOGGED_KEYS keys), not one per message
-            if key not in self._future_keys and len(self._future_keys) < _LOGGED_KEYS:
-                self._future_keys.add(key)
-                log.warning(
-                    "not recorded: %s at t=%d is %d ms ahead of the recorder's clock (more than "
-                    "%d ms: a clock ahead); further ones of this key are only counted",
-                    key,
-                    t,
-                    t - now,
-                    self.skew_ms,
-                )
+            _warn_once(
+                self._future_keys,
+                key,
+                "not recorded: %s at t=%d is %d ms ahead of the recorder's clock (more than %d "
+                "ms: a clock ahead); further ones of this key are only counted",
+                t,
+                t - now,
+                self.skew_ms,
+            )
             return
         self._seq += 1
         heapq.heappush(self._heap, (t, self._seq, key, payload))

@@ -11,6 +11,9 @@ has 67 ms. ``ring-only`` reads no dictionary: 7 ms at 120 000 cells.
 
 from __future__ import annotations
 
+from pydantic import ValidationError
+
+from rgbw_service.errors import InputError
 from rgbw_service.site.camera import ground_coverage
 from rgbw_service.site.model import Ground, Site
 
@@ -21,19 +24,26 @@ STEPS = (0.1, 0.125, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.75, 1.0, 1.5, 2.0)
 """Grid steps, metres, :func:`coarser_step` chooses from (those that grid the area)."""
 
 
+def _restepped(ground: Ground, step: float) -> Ground | None:
+    """``ground`` on a grid of ``step``, or None where ``step`` does not grid the area
+    (``Ground``'s own check: a whole number of steps along each side)."""
+    try:
+        return Ground.model_validate({**ground.model_dump(), "step": step})
+    except ValidationError:
+        return None
+
+
 def cells(ground: Ground, step: float | None = None) -> int:
-    """Number of grid cells of ``ground`` at ``step`` (default: its own)."""
-    s = ground.step if step is None else step
-    return round((ground.x_max - ground.x_min) / s) * round((ground.y_max - ground.y_min) / s)
+    """Number of grid cells of ``ground`` at ``step`` (default: its own; it must grid it)."""
+    g = ground if step is None else _restepped(ground, step)
+    if g is None:
+        raise InputError(f"step: {step:g} m does not grid the area")
+    return g.nx * g.ny
 
 
 def grids(ground: Ground, step: float) -> bool:
     """Whether ``step`` divides both sides of the area (as ``Ground`` requires)."""
-    for extent in (ground.x_max - ground.x_min, ground.y_max - ground.y_min):
-        n = extent / step
-        if abs(n - round(n)) > 1e-6 * max(1.0, n):
-            return False
-    return True
+    return _restepped(ground, step) is not None
 
 
 def seen_cells(site: Site) -> dict[str, int]:

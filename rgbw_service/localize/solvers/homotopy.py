@@ -109,7 +109,6 @@ def _run_numpy(
     eps_sq: float | None,
     lam_min: float,
     max_iter: int,
-    warn: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, float, float, bool, int]:
     """The homotopy on the atoms ``rows``; returns (active atoms, x_active, λ, R, reached, it)."""
     tau = problem.ridge
@@ -216,12 +215,6 @@ def _run_numpy(
     cols = buf[:, : len(act)]
     A = np.asarray(act, dtype=np.int64)
     R = float(bb - 2.0 * c0[A] @ x + x @ cols[A] @ x) if A.size else bb
-    if warn and it >= max_iter and not reached:
-        warnings.warn(
-            f"positive_homotopy: stopped after max_iter={max_iter} segments before its target",
-            ToleranceWarning,
-            stacklevel=3,
-        )
     return rows[A], x, lam, R, reached, it
 
 
@@ -233,7 +226,6 @@ def _run(
     eps_sq: float | None,
     lam_min: float,
     max_iter: int,
-    warn: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, float, float, bool, int]:
     """:func:`_run_numpy` as one compiled call (:mod:`.path_kernel`) when the problem has
     closed-form tables or is small enough for a dense Gram matrix; same results."""
@@ -252,7 +244,6 @@ def _run(
             eps_sq=eps_sq,
             lam_min=lam_min,
             max_iter=max_iter,
-            warn=warn,
         )
     if float(c0.max()) <= lam_min:
         return empty, np.zeros(0), float(c0.max()), bb, False, 0
@@ -270,12 +261,6 @@ def _run(
         tables,
         sub,
     )
-    if warn and it >= max_iter and not reached:
-        warnings.warn(
-            f"positive_homotopy: stopped after max_iter={max_iter} segments before its target",
-            ToleranceWarning,
-            stacklevel=3,
-        )
     return rows[act], x, float(lam), float(R), bool(reached), int(it)
 
 
@@ -355,7 +340,7 @@ def positive_homotopy(
     ):
         # BPDN: a path still short of ε after nnls_after segments may be one that ends at
         # λ = 0 (ε out of reach); its end point, the NNLS solution, is then computed directly
-        r, capped = follow(max_iter=nnls_after, warn=False)
+        r, capped = follow(max_iter=nnls_after)
         if not capped:
             return r  # the same result as with max_iter: no round reached the budget
         try:
@@ -366,7 +351,14 @@ def positive_homotopy(
             x = np.zeros(n)
             x[act] = xa
             return HomotopyResult(x, 0.0, end_sq, False, r.n_iter + events, n)
-    return follow(max_iter=max_iter, warn=True)[0]
+    r, capped = follow(max_iter=max_iter)
+    if capped:
+        warnings.warn(
+            f"positive_homotopy: stopped after max_iter={max_iter} segments before its target",
+            ToleranceWarning,
+            stacklevel=2,
+        )
+    return r
 
 
 def _follow(
@@ -378,7 +370,6 @@ def _follow(
     screen: float,
     working: np.ndarray | None,
     max_iter: int,
-    warn: bool,
 ) -> tuple[HomotopyResult, bool]:
     """The path of :func:`positive_homotopy` with screening (module text); also whether a
     round stopped at ``max_iter`` short of its target."""
@@ -398,7 +389,6 @@ def _follow(
             eps_sq=eps_sq,
             lam_min=floor,
             max_iter=max_iter,
-            warn=warn,
         )
         total += it
         capped = capped or (it >= max_iter and not reached)
