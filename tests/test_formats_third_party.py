@@ -444,7 +444,8 @@ def test_simulate_writes_what_the_docs_describe(tmp_path: Path) -> None:
     site = json.loads((out / "site.json").read_text(encoding="utf-8"))
     check_site_doc(site)
     meta = json.loads((out / "meta.json").read_text(encoding="utf-8"))
-    assert list(meta) == ["schema", "epoch_ms", "config"] and meta["schema"] == "rgbw.sim/1"
+    assert list(meta) == ["schema", "simulator", "epoch_ms", "config"]
+    assert meta["schema"] == "rgbw.sim/2" and meta["simulator"] == 2
     assert meta["epoch_ms"] == T0 and list(meta["config"]) == META_CONFIG
     assert meta["config"]["fps"] == 7.0 and meta["config"]["people"] == 3
     records = read_stream_doc(out / "stream.msgpack", site)

@@ -1,5 +1,5 @@
-"""QA of the simulator's code: the video's room on other sites, the Fig. 2 tool's errors, and a
-known crowd defect that is kept so that recordings stay byte-identical."""
+"""QA of the simulator's code: the video's room on other sites, the Fig. 2 tool's errors, and the
+crowd defect of simulator version 1 (people removed inside the ground area)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ import pytest
 
 from rgbw_service.recording.reader import TruthRow
 from rgbw_service.sim import SimConfig, generate, simulate
+from rgbw_service.sim.config import CrowdParams
+from rgbw_service.sim.crowd import MARGIN_M, MAX_SUBSTEP_S, Crowd
 from rgbw_service.sim.stats import main as stats_main
 from rgbw_service.sim.video_draw import _room
 from rgbw_service.site.default import default_site
@@ -78,14 +80,10 @@ def test_fig2_tool_reports_a_bad_recording_in_one_line(
     assert err.count("\n") == 1 and "need at least 30 RSS readings" in err and "silent" in err
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect kept for byte-identical recordings (docs/simulator.md, Crowd): a "
-    "person who decides to leave within 0.3 m of their current goal is removed at once, "
-    "inside the ground area",
-)
 def test_nobody_vanishes_inside_the_ground_area_default_seed() -> None:
-    # the default recording (seed 0): person 0 vanishes at (3.37, 5.12) at t = 16.867 s
+    # Simulator version 1 removed person 0 of the default recording (seed 0) at (3.37, 5.12),
+    # t = 16.867 s: their stay ended while they paused within 0.3 m of their goal, and the
+    # removal test used the distance to that goal, not to the exit they had just turned to.
     cfg = SimConfig(seconds=17.2, fps=5.0, seed=0)  # 5 fps: the same crowd as at 15 fps
     last: dict[int, TruthRow] = {}
     times: set[int] = set()
@@ -101,3 +99,27 @@ def test_nobody_vanishes_inside_the_ground_area_default_seed() -> None:
         and min(row.x - g.x_min, g.x_max - row.x, row.y - g.y_min, g.y_max - row.y) >= 0.35
     }
     assert not inside, f"vanished inside the ground area: {inside}"
+
+
+@pytest.mark.parametrize("people", [10, 30])
+@pytest.mark.parametrize("seed", range(6))
+def test_people_leave_only_across_the_worlds_border(seed: int, people: int) -> None:
+    # The scenes that lost one to five people inside the ground area in version 1 (8 of these
+    # 12): everyone who leaves is removed outside it, at the world's border (MARGIN_M beyond).
+    g = default_site().ground
+    crowd = Crowd(g, CrowdParams(), people, np.random.default_rng(seed))
+    last = {int(i): xy.copy() for i, xy in zip(crowd.ids, crowd.xy, strict=True)}
+    left = 0
+    for _ in range(int(60.0 / MAX_SUBSTEP_S)):
+        crowd.step(MAX_SUBSTEP_S)
+        now = {int(i): xy.copy() for i, xy in zip(crowd.ids, crowd.xy, strict=True)}
+        for pid in set(last) - set(now):
+            x, y = last[pid]
+            outside = max(g.x_min - x, x - g.x_max, g.y_min - y, y - g.y_max)
+            # removed within 0.3 m of an exit point on the world's border, one sub-step on
+            assert outside >= MARGIN_M - 0.3 - 2.5 * MAX_SUBSTEP_S, (
+                f"person {pid} vanished at ({x:.2f}, {y:.2f})"
+            )
+            left += 1
+        last = now
+    assert left > 0  # the test saw people leave

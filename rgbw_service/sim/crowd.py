@@ -391,11 +391,15 @@ class Crowd:
                 self._new_goal(i)
             elif m == _ENTER and now >= self.until[i]:
                 self._new_goal(i)
-        # leave: reached the world's border
+        # leave: reached the world's border. The distance to the goal is measured again: a
+        # person who turned to leave above has a new goal on the border, and the distance to
+        # the old one (where they may have been pausing) once removed them inside the ground
+        # area (simulator version 1; docs/simulator.md, "Versions")
         if len(self.ids):
             w = self.world
+            to_exit = np.hypot(*(self.goal - self.xy).T)
             out = (self.mode == _LEAVE) & (
-                (dist < 0.3)
+                (to_exit < 0.3)
                 | (self.xy[:, 0] <= w.x0)
                 | (self.xy[:, 0] >= w.x1)
                 | (self.xy[:, 1] <= w.y0)

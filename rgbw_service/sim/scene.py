@@ -32,7 +32,10 @@ from rgbw_service.site.model import Site
 from rgbw_service.wire.codec import FgFrame, RssSample
 
 META = "meta.json"
-META_SCHEMA = "rgbw.sim/1"
+META_SCHEMA = "rgbw.sim/2"
+SIMULATOR_VERSION = 2
+"""The generator's version, written to ``meta.json``: the same config gives the same recording
+within a version, not across versions (``docs/simulator.md``, "Versions")."""
 
 SimItem = FgFrame | RssSample | TruthRow
 """What :func:`generate` yields."""
@@ -220,11 +223,12 @@ crowd's hidden parameters (a method reading meta.json must learn nothing the rea
 
 
 def meta_json(config: SimConfig) -> str:
-    """The text of ``meta.json``: ``{"schema": "rgbw.sim/1", "epoch_ms": …, "config": {…}}``
-    with the user-facing settings only (:data:`META_FIELDS`)."""
+    """The text of ``meta.json``: ``{"schema": "rgbw.sim/2", "simulator": 2, "epoch_ms": …,
+    "config": {…}}`` with the user-facing settings only (:data:`META_FIELDS`)."""
     dumped = config.model_dump(mode="json")
     data = {
         "schema": META_SCHEMA,
+        "simulator": SIMULATOR_VERSION,
         "epoch_ms": EPOCH_MS,
         "config": {k: dumped[k] for k in META_FIELDS},
     }
