@@ -63,6 +63,10 @@ def test_table1_scores_an_extra_method_beside_the_papers(
     assert list(rows)[-2:] == [mine, "chance"]  # after the paper's rows, before the diagnostic
     assert rows[mine]["family"] == "other" and rows[mine]["paper_recall"] is None
     assert 0.0 <= rows[mine]["recall"] <= 100.0
+    # methods beyond the paper carry no paper figure (they once showed the cascade's row)
+    for beyond in ("cascade-device", "rgbw-complete"):
+        assert rows[beyond]["paper_recall"] is None and rows[beyond]["paper_precision"] is None
+    assert (rows["cascade"]["paper_recall"], rows["cascade"]["paper_precision"]) == (69.5, 72.7)
 
 
 def test_an_unregistered_name_is_an_error_not_a_missing_row(tmp_path: Path) -> None:

@@ -48,7 +48,8 @@ from rgbw_service.recording.reader import Recording
 
 CHANCE = "chance"
 """The diagnostic row of Table 1 (module text): not a method, it is given the true count."""
-TABLE1_METHODS = tuple(PAPER_TABLE1)
+TABLE1_METHODS = (*PAPER_TABLE1, "cascade-device", "rgbw-complete")
+"""The paper's Table 1 rows, then our two RGB-W methods beyond it (no paper figure)."""
 FIG7_METHODS = (
     "o-lasso",
     "scoop",

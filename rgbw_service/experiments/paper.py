@@ -12,13 +12,11 @@ PAPER_TABLE1: dict[str, tuple[float, float]] = {
     "ring-only": (40.5, 61.7),
     "rgbw-asp": (43.4, 26.6),
     "cascade": (69.5, 72.7),
-    "cascade-device": (69.5, 72.7),
-    "rgbw-complete": (69.5, 72.7),
 }
 """Table 1 of the paper: method → (recall %, precision %). ``cascade`` is Algorithm 1 on the
-summed ring image, as in the paper; ``cascade-device`` (one ring block per device) and
-``rgbw-complete`` (RGB first, then one unit per unresolved device), both beyond the paper,
-are shown against the same paper row."""
+summed ring image, as in the paper. ``cascade-device`` (one ring block per device) and
+``rgbw-complete`` (RGB first, then one unit per unresolved device) are beyond the paper and
+have no paper figure ("—" in the table, null in ``--json``); compare them with the cascade's."""
 PAPER_TABLE2: dict[float, tuple[float, float]] = {
     1.0: (82.0, 98.1),
     0.8: (78.0, 98.0),
