@@ -200,6 +200,17 @@ def test_serve_status_fields_types_units_and_counters(
     assert set(st["engine_ms"]) == {"mean", "p50", "p99", "max", "cpu_mean"}
     assert all(type(v) is float and v >= 0 for v in st["engine_ms"].values())
     assert st["rss_delay_ms"] is None or type(st["rss_delay_ms"]) is int
+    assert type(st["rss_clock_suspects"]) is list
+    for row in st["rss_clock_suspects"]:
+        assert set(row) == {
+            "device",
+            "samples",
+            "late",
+            "expired",
+            "future",
+            "offset_ms",
+            "last_ms_ago",
+        }
     # the engine error: health degraded, last_error the daemon's UNIX ms
     assert st["health"] == "degraded"
     assert type(st["last_error"]) is int and abs(st["last_error"] - st["t"]) < 10_000

@@ -328,6 +328,7 @@ class Service:
             counts.update(self.selfcal.snapshot())
         out: dict[str, Any] = {"counters": counts, "health": "ok", "camera": self.camera.id}
         out["rss_delay_ms"] = self.fuser.rss_delay_ms
+        out["rss_clock_suspects"] = self.fuser.clocks.report(self.clock_ms())
         if lat.size:
             p50, p99 = np.percentile(lat, [50, 99])
             out["latency_ms"] = {"p50": float(p50), "p99": float(p99), "max": float(lat.max())}

@@ -32,6 +32,10 @@ that is not used as it should be is counted by reason:
   being late until the clock is back where it was; or a frame whose capture time jumped more
   than ``skew_ms`` ahead of the arrival clock (the camera's clock stepped forward).
 
+The devices of the samples counted as late, expired on arrival or future are noted in
+``clocks`` (:class:`~rgbw_service.stream.clocks.ClockWatch`), with how far their capture time
+was from the camera's timeline: the status names a gateway whose clock is off.
+
 **The camera's timeline.** Arrival minus capture time of each camera's newest frame is its
 offset; the capture time a frame arriving now would carry is the arrival clock minus that
 offset (before the first frame: minus the median delay of the recent RSS samples). Samples more
@@ -65,6 +69,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rgbw_service.errors import InputError
+from rgbw_service.stream.clocks import ClockWatch
 from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
 from rgbw_service.stream.recent import RecentKeys
 from rgbw_service.wire.codec import FgFrame, Message, RssSample
@@ -132,6 +137,7 @@ class Fuser:
         self._now: int | None = None  # the last arrival time given
         self._delays_since_estimate = 0
         self.counters: Counter[str] = Counter()
+        self.clocks = ClockWatch()  # whose samples were late, expired or future (the status)
         self._rss: list[tuple[int, int, RssSample]] = []  # sorted by (t, arrival seq)
         self._seq = 0
         self._held: list[_Held] = []  # sorted by frame t
@@ -163,11 +169,15 @@ class Fuser:
         # One key per reading (the time last: see .recent on why keys of one name never collide)
         new = {a: v for a, v in s.rss.items() if ("rss", s.device, a, s.t) not in self._seen}
         floor = self._floor(arrival_ms)
+        # how far the sample's clock is from the camera's (negative: behind), for the status
+        offset = None if timeline is None else s.t - timeline[1]
         if new and floor is not None and s.t <= floor:
             self.counters["expired_rss"] += 1
+            self.clocks.note(s.device, "expired", offset, arrival_ms)
             return
         if new and timeline is not None and s.t > timeline[1] + self.skew_ms:
             self.counters["future_rss"] += 1
+            self.clocks.note(s.device, "future", offset, arrival_ms)
             return
         # remembered only once taken: a sample dropped above and sent again is no duplicate
         for a in new:
@@ -183,6 +193,7 @@ class Fuser:
         if any(s.t <= t for t in self._released_t.values()):
             # Frames after it were already released without it; later frames still get it.
             self.counters["late_rss"] += 1
+            self.clocks.note(s.device, "late", offset, arrival_ms)
         self.counters["rss"] += 1
         if held is not None:
             # A new sample object: bundles already released keep the one they were given.
