@@ -59,16 +59,16 @@ def test_warm_up_reaches_the_least_squares_end_point_of_o_lasso(
 ) -> None:
     """Its solver is compiled on first use (≈ 20 s with a cold numba cache): in the warm-up,
     not in the daemon's first busy frame (a live test timed out on it)."""
-    from rgbw_service.localize.solvers import homotopy
+    from rgbw_service.localize.solvers import end_point
 
     calls: list[int] = []
-    real = homotopy.nonneg_least_squares
+    real = end_point.nonneg_least_squares
 
     def counted(problem: Any, **kw: Any) -> Any:
         calls.append(problem.n_atoms)
         return real(problem, **kw)
 
-    monkeypatch.setattr(homotopy, "nonneg_least_squares", counted)
+    monkeypatch.setattr(end_point, "nonneg_least_squares", counted)
     site = Recording(DATA / "recording").site
     warm_up(lambda: build_engine(site, method="o-lasso", model=None), site)
     assert calls

@@ -123,3 +123,88 @@ def test_a_path_stopped_at_max_iter_warns_once_at_the_callers_line() -> None:
     with pytest.warns(ToleranceWarning, match="max_iter=3") as caught:
         r = positive_homotopy(p, target_residual=0.0, max_iter=3, nnls_after=None)
     assert not r.reached and len(caught) == 1 and caught[0].filename == __file__
+
+
+def _unreachable(d: Dictionary, seed: int) -> tuple[object, float]:
+    rng = np.random.default_rng(seed)
+    F = rng.random(d.foreground.shape) < 0.35  # speckle: out of reach for rectangles
+    prob = d.problem(F.astype(float), None, (0,))
+    return prob, 0.05 * np.sqrt(prob.bb)
+
+
+def test_a_path_that_drifted_onto_a_false_eps_gets_the_end_point(
+    foreground_dictionary: Dictionary, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A path that reports ‖b − Ax‖² = ε² where its x has another residual drifted (seen on
+    an ill-scaled o-lasso round whose ε was out of reach): the λ = 0 end point is returned."""
+    from rgbw_service.localize.solvers import homotopy
+
+    prob, eps = _unreachable(foreground_dictionary, 6)
+    want = positive_homotopy(prob, target_residual=eps)  # type: ignore[arg-type]
+    assert not want.reached
+    real = homotopy._follow
+
+    def drifting(*args: object, **kwargs: object) -> tuple[object, bool]:
+        r, _ = real(*args, **kwargs)  # type: ignore[arg-type]
+        fake = homotopy.HomotopyResult(r.x, 0.03, r.residual_sq + 0.09, True, r.n_iter, 0)
+        return fake, False
+
+    monkeypatch.setattr(homotopy, "_follow", drifting)
+    got = positive_homotopy(prob, target_residual=eps, nnls_after=None)  # type: ignore[arg-type]
+    assert not got.reached and got.lam == 0.0
+    np.testing.assert_allclose(got.x, want.x, atol=1e-9)
+    assert got.residual_sq == pytest.approx(want.residual_sq, rel=1e-12)
+
+
+def test_a_drifted_path_within_reach_is_kept_with_a_warning_at_the_callers_line(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from rgbw_service.localize.solvers import homotopy
+
+    p = _dense(11, 40, 60, 1e-3)
+    eps = 0.5 * np.sqrt(p.bb)
+    good = positive_homotopy(p, target_residual=eps)
+    assert good.reached
+    real = homotopy._follow
+
+    def drifting(*args: object, **kwargs: object) -> tuple[object, bool]:
+        r, _ = real(*args, **kwargs)  # type: ignore[arg-type]
+        return homotopy.HomotopyResult(r.x, r.lam, 1.01 * eps**2, True, r.n_iter, 60), False
+
+    monkeypatch.setattr(homotopy, "_follow", drifting)
+    with pytest.warns(homotopy.ToleranceWarning, match="numerical drift") as caught:
+        r = positive_homotopy(p, target_residual=eps, nnls_after=None)
+    assert r.reached and r.residual_sq == 1.01 * eps**2  # kept: ε is within reach
+    assert len(caught) == 1 and caught[0].filename == __file__
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_o_lassos_rounds_skip_the_check_with_the_same_result(
+    foreground_dictionary: Dictionary, seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """o-lasso tells each round after the first whether ε was within reach (``nnls_after``
+    None / 0); the occupancy is that of rounds all checked the default way."""
+    from rgbw_service.localize.baselines import l1
+    from rgbw_service.localize.observation import Observation
+
+    d = foreground_dictionary
+    rng = np.random.default_rng(seed)
+    # a few people's rectangles plus speckle: some frames within reach of ε, some not
+    people = rng.choice(d.n_points, 4, replace=False)
+    F = (d.foreground.paint(np.ones(4), people) > 0.5) | (
+        rng.random(d.foreground.shape) < 0.02 * seed
+    )
+    obs = Observation(F=F, W=np.zeros(1), kinds=(), n_heard=0)
+    hinted = l1.o_lasso(d, obs, noise=0.1)
+    calls: list[object] = []
+    real = l1.positive_homotopy
+
+    def default_check(p: object, **kw: object) -> object:
+        calls.append(kw.pop("nnls_after", "default"))
+        return real(p, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(l1, "positive_homotopy", default_check)
+    plain = l1.o_lasso(d, obs, noise=0.1)
+    # the people alone are within reach; with speckle ε is out of reach in every round
+    assert calls == ["default", *([None] * 3 if seed == 0 else [0] * 3)]
+    np.testing.assert_allclose(hinted, plain, atol=1e-9)

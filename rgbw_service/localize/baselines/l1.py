@@ -51,15 +51,24 @@ def o_lasso(
     Each round solves the weighted BPDN ``min Σ w_j x_j s.t. ‖b − Ax‖ ≤ ε`` with
     ``w_j = 1 / (x_j + δ)`` from the previous round (all ones at first), which drives the
     solution towards the sparsest one consistent with the noise level.
+
+    Whether ε is within reach (the NNLS residual below ε²) seldom changes between rounds (600
+    frames at 12 people: never from out of reach to within, once the other way), so a round
+    after one that missed ε computes the λ = 0 end point first, and a round after one that
+    reached it follows the path without checking (``nnls_after`` 0 / None): the same result
+    either way, in less time (docs/localization.md, "Speed").
     """
     keep = _restricted(dictionary, obs, min_support)
     p = dictionary.restrict(keep).problem(obs.F.astype(float), None, (FOREGROUND_ONLY,))
     eps = _eps(obs, noise)
-    x = positive_homotopy(p, target_residual=eps).x
+    r = positive_homotopy(p, target_residual=eps)
+    x = r.x
     for _ in range(iterations - 1):
         s = x + delta  # s = 1 / w
-        z = positive_homotopy(ScaledProblem(p, s), target_residual=eps).x
-        x = s * z
+        r = positive_homotopy(
+            ScaledProblem(p, s), target_residual=eps, nnls_after=None if r.reached else 0
+        )
+        x = s * r.x
     return _expand(dictionary, keep, x)
 
 

@@ -27,22 +27,29 @@ and no full Gram column over all atoms per segment).
 Screening. With A ≥ 0 and x ≥ 0 every correlation obeys ``c_j ≤ (Aᵀb)_j``, so an atom whose
 ``(Aᵀb)_j`` is at most the final λ is zero at the optimum. We therefore run the homotopy on the
 atoms with ``(Aᵀb)_j ≥ θ`` first, then certify the result: atoms outside with ``(Aᵀb)_j`` above the
-final λ get their exact correlation checked, and any violation re-runs on a larger set.
+final λ get their exact correlation checked, and any violation re-runs on a larger set. It
+pays only when the final λ is above θ; off by default (``screen=0``), because on our problems it
+is not: o-lasso's BPDN paths end at λ ≈ 0.01–0.2·max(Aᵀb) (12 people, held-out seed 1000), so a
+0.3 screen made every path run twice, once on the screened atoms and again on all of them
+(rgbw-complete: 10 % of its time, 20 % of its 90th percentile; the same detections).
 """
 
 from __future__ import annotations
 
 import functools
 import warnings
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
-from rgbw_service.localize.solvers.active_set import nonneg_least_squares, sum_constrained
+from rgbw_service.localize.solvers.active_set import sum_constrained
+from rgbw_service.localize.solvers.end_point import drifted, missed_end_point
 from rgbw_service.localize.solvers.kernels import kernel_data
 from rgbw_service.localize.solvers.path_kernel import _stop_residual, run_path
 from rgbw_service.localize.solvers.problem import QuadProblem
+from rgbw_service.localize.solvers.result import HomotopyResult, ToleranceWarning
+
+__all__ = ["NNLS_AFTER", "HomotopyResult", "ToleranceWarning", "positive_homotopy"]
 
 _TINY = 1e-12
 
@@ -51,32 +58,6 @@ NNLS_AFTER = 50
 Measured on o-lasso's paths in rgbw-complete (12 people, 60 frames, 240 paths): 43 % never
 reach ε and ran 200–1000 segments to λ = 0 (120–240 ms each, 93 % of the time); the direct
 end point takes ~9 ms. 50 segments gave the least time of 0, 20, 50, 100 and 200 (docs)."""
-
-
-class ToleranceWarning(UserWarning):
-    """A solver stopped before reaching its tolerance or iteration budget."""
-
-
-@dataclass(frozen=True)
-class HomotopyResult:
-    """Result of :func:`positive_homotopy`.
-
-    Attributes
-    ----------
-    x : ndarray of shape (n_atoms,), the solution (≥ 0)
-    lam : the final λ (the multiplier of the sum constraint for ``target_sum``)
-    residual_sq : ``‖b − Ax‖²``
-    reached : whether the stopping target was met (False: stopped at ``lam_min``)
-    n_iter : homotopy segments followed (summed over screening rounds)
-    n_screened : atoms the last round worked on
-    """
-
-    x: np.ndarray
-    lam: float
-    residual_sq: float
-    reached: bool
-    n_iter: int
-    n_screened: int
 
 
 def _trivial(
@@ -270,7 +251,7 @@ def positive_homotopy(
     target_sum: float | None = None,
     target_residual: float | None = None,
     lam_min: float | None = None,
-    screen: float = 0.3,
+    screen: float = 0.0,
     max_iter: int = 1000,
     working: np.ndarray | None = None,
     algorithm: Literal["auto", "path"] = "auto",
@@ -284,7 +265,8 @@ def positive_homotopy(
     target_sum : stop where ``1ᵀx = target_sum`` (Algorithm 1, step 1)
     target_residual : stop where ``‖b − Ax‖ = target_residual`` (BPDN; Algorithm 1, step 3)
     lam_min : lowest λ followed (default 0 for BPDN, −inf for ``target_sum``)
-    screen : first-round screening threshold θ as a share of ``max(Aᵀb)`` (0: no screening)
+    screen : first-round screening threshold θ as a share of ``max(Aᵀb)`` (0, the default: no
+        screening; see the module text for when it pays)
     max_iter : most segments per round
     working : int ndarray, a first working set of atoms (replaces the screening threshold):
         the homotopy runs on it, the exact correlations of all other atoms are checked at the
@@ -299,7 +281,9 @@ def positive_homotopy(
         the nonnegative least-squares solution, computed directly (:mod:`.active_set`); if
         that misses ε too, it is the result (``reached`` False, λ = 0: what the path reaches
         after hundreds of segments more); otherwise the path is followed again up to
-        ``max_iter``. None (or a problem without ridge, τ = 0): always follow the path
+        ``max_iter``. 0: the end point first (for a caller who expects ε out of reach). None
+        (or a problem without ridge, τ = 0): always follow the path (for a caller who expects
+        ε within reach). All give the same result; only the time differs
 
     Returns
     -------
@@ -340,17 +324,15 @@ def positive_homotopy(
     ):
         # BPDN: a path still short of ε after nnls_after segments may be one that ends at
         # λ = 0 (ε out of reach); its end point, the NNLS solution, is then computed directly
-        r, capped = follow(max_iter=nnls_after)
-        if not capped:
-            return r  # the same result as with max_iter: no round reached the budget
-        try:
-            act, xa, end_sq, events = nonneg_least_squares(problem)
-        except RuntimeError:  # not solved directly: the path finds it
-            end_sq = -1.0
-        if end_sq >= eps_sq:
-            x = np.zeros(n)
-            x[act] = xa
-            return HomotopyResult(x, 0.0, end_sq, False, r.n_iter + events, n)
+        done = 0
+        if nnls_after > 0:
+            r, capped = follow(max_iter=nnls_after)
+            if not capped:
+                return r  # the same result as with max_iter: no round reached the budget
+            done = r.n_iter
+        end = missed_end_point(problem, eps_sq, done)
+        if end is not None:
+            return end
     r, capped = follow(max_iter=max_iter)
     if capped:
         warnings.warn(
@@ -358,6 +340,11 @@ def positive_homotopy(
             ToleranceWarning,
             stacklevel=2,
         )
+    elif eps_sq is not None and r.reached and abs(r.residual_sq - eps_sq) > 1e-6 * max(eps_sq, 1.0):
+        # The path says it stopped at ‖b − Ax‖² = ε² but its x does not have that residual: it
+        # drifted off the path (seen near λ = 0 on ill-scaled o-lasso rounds, where ε was out
+        # of reach: the true path never gets there). The end point tells.
+        r = drifted(problem, r, eps_sq)
     return r
 
 
