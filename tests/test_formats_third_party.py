@@ -35,7 +35,7 @@ CAMERA_FIELDS = ["id", "width", "height", "P"]
 ANTENNA_FIELDS = ["id", "x", "y", "z", "rss0", "beta"]
 # the doc's list, written independently of sim.scene.META_FIELDS
 META_CONFIG = ["preset", "people", "w_fraction", "antennas"]
-META_CONFIG += ["seconds", "fps", "seed", "calibration"]
+META_CONFIG += ["seconds", "fps", "seed", "calibration", "outsiders"]
 ID_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.:-")
 
 

@@ -63,6 +63,13 @@ def register(subparsers: Any) -> None:
         help="share of people with a phone (default 1; not with --calibration)",
     )
     p.add_argument(
+        "--outsiders",
+        type=int,
+        default=None,
+        help="people with a phone outside the area, heard through a wall, 0 to 500 (default 0; "
+        "not with --calibration; docs/simulator.md, Outsiders)",
+    )
+    p.add_argument(
         "--antennas",
         type=int,
         default=None,
@@ -198,7 +205,11 @@ def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimC
     """The :class:`SimConfig` of parsed arguments (with ``site``: its antenna count); bad
     values raise InputError."""
     if args.calibration:  # the walk is one person with a phone: the crowd's flags mean nothing
-        crowd = (("--people", args.people), ("--w-fraction", args.w_fraction))
+        crowd = (
+            ("--people", args.people),
+            ("--w-fraction", args.w_fraction),
+            ("--outsiders", args.outsiders),
+        )
         given = [flag for flag, value in crowd if value is not None]
         if given:
             raise InputError(
@@ -217,6 +228,7 @@ def config_from_args(args: argparse.Namespace, site: Site | None = None) -> SimC
         "fps": args.fps,
         "seed": args.seed,
         "calibration": args.calibration,
+        "outsiders": 0 if args.outsiders is None else args.outsiders,
     }
     try:
         return SimConfig(**fields)

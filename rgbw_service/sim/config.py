@@ -76,6 +76,26 @@ class ForegroundParams(_Frozen):
     blob_max_px: float = Field(gt=0.0, le=40.0, description="largest false-blob radius, pixels")
 
 
+class OutsiderParams(_Frozen):
+    """Where the outsiders are and how much a wall takes (``sim/outsiders.py``)."""
+
+    near_m: float = Field(1.5, ge=1.0, le=50.0, description="closest, beyond the ground's edge")
+    far_m: float = Field(8.0, ge=1.0, le=100.0, description="farthest, beyond the ground's edge")
+    wall_db: float = Field(6.0, ge=0.0, le=40.0, description="wall loss on every link, dB")
+    standing: float = Field(0.5, ge=0.0, le=1.0, description="share who do not move")
+    speed_min: float = Field(0.3, ge=0.0, le=2.0, description="walkers' speed, m/s")
+    speed_max: float = Field(1.2, ge=0.0, le=2.5, description="walkers' speed, m/s")
+    turn_rate: float = Field(0.8, ge=0.0, le=5.0, description="heading diffusion, rad/√s")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> OutsiderParams:
+        if self.near_m > self.far_m:
+            raise ValueError(f"near_m ({self.near_m}) must not exceed far_m ({self.far_m})")
+        if self.speed_min > self.speed_max:
+            raise ValueError(f"speed_min ({self.speed_min}) must not exceed speed_max")
+        return self
+
+
 class RadioParams(_Frozen):
     """The RSS channel (``radio.py``); dB values are deviations from the true law."""
 
@@ -220,7 +240,10 @@ class SimConfig(_Frozen):
     calibration : the labelled-data session of §3: one person with a phone walking the whole
         area (``people`` and ``w_fraction`` are then ignored, but still written to
         ``meta.json``; ``rgbw simulate --calibration`` refuses them).
+    outsiders : people with a phone outside the area, heard through a wall and never in the
+        truth (``sim/outsiders.py``; 0: none, as in the paper).
     crowd, foreground, radio : model parameters; left out, they are the preset's.
+    outside : where the outsiders are (:class:`OutsiderParams`; the same for both presets).
     """
 
     preset: Preset = "indoor"
@@ -231,10 +254,12 @@ class SimConfig(_Frozen):
     fps: float = Field(15.0, gt=0.0, le=120.0)
     seed: int = Field(0, ge=0, lt=2**63)
     calibration: bool = False
+    outsiders: int = Field(0, ge=0, le=500)
     # left out, ``_fill_preset`` takes them from the preset (the factories are a fallback)
     crowd: CrowdParams = Field(default_factory=CrowdParams)
     foreground: ForegroundParams = Field(default_factory=lambda: _block("indoor", ForegroundParams))
     radio: RadioParams = Field(default_factory=lambda: _block("indoor", RadioParams))
+    outside: OutsiderParams = Field(default_factory=OutsiderParams)
 
     @model_validator(mode="before")
     @classmethod
@@ -249,6 +274,15 @@ class SimConfig(_Frozen):
             if out.get(name) is None:
                 out[name] = block
         return out
+
+    @model_validator(mode="after")
+    def _no_outsiders_on_the_walk(self) -> SimConfig:
+        if self.calibration and self.outsiders:
+            raise ValueError(
+                f"outsiders ({self.outsiders}) must be 0 on a calibration walk: its labelled "
+                "data is the one walker's phone"
+            )
+        return self
 
     @property
     def n_frames(self) -> int:

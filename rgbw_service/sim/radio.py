@@ -86,6 +86,19 @@ class RadioChannel:
         self.aniso_amp = params.aniso_db * c
         self.aniso_phase = rng.uniform(-np.pi, np.pi, (k, 2))
         self.phones: list[_Phone] = []
+        self.extra_loss_db = 0.0  # on every link (a wall: sim/outsiders.py)
+
+    @classmethod
+    def sharing_law(cls, other: RadioChannel, rng: np.random.Generator) -> RadioChannel:
+        """A channel with ``other``'s parameters and true law (antennas' rss0, β, pattern) and
+        no phones, drawing from ``rng``: the outsiders' phones of :mod:`.outsiders`."""
+        new = cls.__new__(cls)
+        new.p, new.rng, new.antenna_ids, new.xyz = other.p, rng, other.antenna_ids, other.xyz
+        new.rss0, new.beta = other.rss0, other.beta
+        new.aniso_amp, new.aniso_phase = other.aniso_amp, other.aniso_phase
+        new.phones = []
+        new.extra_loss_db = other.extra_loss_db
+        return new
 
     def true_law(self, d3: np.ndarray) -> np.ndarray:
         """Mean RSS of the true law at 3-D distances of shape (..., K), dBm (Eq. 2)."""
@@ -150,6 +163,8 @@ class RadioChannel:
         behind = (1.0 - np.cos(to_ant - heading)) / 2.0
         rss -= p.body_db * behind**1.5
         rss -= self._crowd_loss(ph, xy, bodies)
+        if self.extra_loss_db:
+            rss -= self.extra_loss_db
         # Gauss–Markov shadowing: X ← ρ X + √(1 − ρ²) σ ε, ρ = exp(−Δt / τ)
         dt_s = (t - ph.last_t) / 1000.0
         rho = math.exp(-dt_s / p.shadow_tau_s) if math.isfinite(dt_s) else 0.0

@@ -10,6 +10,7 @@ crowd and the clean silhouettes do not depend on the radio or on the degradation
 
 from __future__ import annotations
 
+import heapq
 import json
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -25,6 +26,7 @@ from rgbw_service.sim.config import EPOCH_MS, SimConfig
 from rgbw_service.sim.crowd import Crowd, CrowdState
 from rgbw_service.sim.foreground import ForegroundDegrader
 from rgbw_service.sim.ids import DeviceIds
+from rgbw_service.sim.outsiders import Outsiders
 from rgbw_service.sim.radio import Bodies, RadioChannel
 from rgbw_service.site.default import default_site
 from rgbw_service.site.grid import GroundGrid
@@ -88,6 +90,13 @@ class _Scene:
             else None
         )
         self.grid = GroundGrid(site.ground)
+        self.outsiders = (
+            Outsiders(
+                site.ground, self.radio, config.outside, config.outsiders, config.seed, EPOCH_MS
+            )
+            if self.radio is not None and config.outsiders > 0
+            else None
+        )
         self.bodies: dict[int, BodyShape] = {}
         self.devices: dict[int, str | None] = {}
         self._initial = True
@@ -170,9 +179,15 @@ def _run(
             new = crowd.state()
             scene.register(new, float(t))
             if scene.radio is not None:
-                yield from scene.radio.samples(
-                    t, t_next, scene.blockers(state), scene.blockers(new)
-                )
+                before, after = scene.blockers(state), scene.blockers(new)
+                heard = scene.radio.samples(t, t_next, before, after)
+                out = scene.outsiders
+                if out is not None:  # their own stream: the crowd's phones are unchanged
+                    ob = out.bodies(before)
+                    out.step(dt)
+                    extra = out.samples(t, t_next, ob, out.bodies(after))
+                    heard = list(heapq.merge(heard, extra, key=lambda s: s.t))
+                yield from heard
             state = new
         if on_frame is not None:
             on_frame()
@@ -217,6 +232,7 @@ META_FIELDS = (
     "fps",
     "seed",
     "calibration",
+    "outsiders",
 )
 """The settings written to ``meta.json``: what a user chose, never the channel's or the
 crowd's hidden parameters (a method reading meta.json must learn nothing the real world hides)."""
