@@ -129,6 +129,27 @@ def test_w_merge_drops_a_w_unit_on_a_visible_person(small: Dictionary) -> None:
     assert len(merged.w_units) == 0 and len(merged.detections) == 1
 
 
+def test_a_w_unit_where_the_camera_sees_nobody_is_dropped(small: Dictionary) -> None:
+    """A phone whose rings put it where the camera sees no foreground at all (a phone outside
+    the area, heard through a wall) is no person: dropped at the default 0.3 m, kept when off."""
+    a, b = _hidden_pair(small)
+    obs0 = _scene(small, np.array([a, b]), 2)
+    cand = small.foreground.xy[small.supported(obs0.F.astype(float), 0.15)]
+    pts = small.foreground.xy
+    gap = np.array([np.hypot(*(cand - q).T).min() for q in pts])
+    far = (float(pts[gap.argmax()][0]), float(pts[gap.argmax()][1]))
+    assert gap.max() > 1.0  # nobody in view near it (nor hidden there)
+    obs = _scene(small, np.array([a, b]), 2, positions=[(float(a[0]), float(a[1])), far])
+    res = rgbw_complete(small, obs, noise=0.05)
+    assert len(res.w_units) == 0 and not _near(res.detections, np.array(far), 0.5)
+    off = rgbw_complete(small, obs, noise=0.05, w_near_foreground=np.inf)
+    assert off.device_of_w_unit.tolist() == [1] and _near(off.detections, np.array(far), 1e-9)
+    # the hidden person's own W position, next to foreground, is kept either way
+    w_b = (float(b[0]) + 0.3, float(b[1]) - 0.2)
+    obs_b = _scene(small, np.array([a, b]), 2, positions=[(float(a[0]), float(a[1])), w_b])
+    assert rgbw_complete(small, obs_b, noise=0.05).device_of_w_unit.tolist() == [1]
+
+
 def test_a_device_without_w_position_gets_a_dictionary_unit(small: Dictionary) -> None:
     a, b = _hidden_pair(small)
     obs = _scene(small, np.array([a, b]), 2, positions=[(float(a[0]), float(a[1])), None])
@@ -145,6 +166,9 @@ def test_bad_positions_and_options_are_clear_errors(small: Dictionary) -> None:
     obs = _scene(small, np.array([[3.0, 3.0]]), 1)
     with pytest.raises(ValueError, match="unit_at"):
         rgbw_complete(small, obs, unit_at="nowhere")  # type: ignore[arg-type]
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(InputError, match=r"w_near_foreground: expected a distance ≥ 0"):
+            rgbw_complete(small, obs, w_near_foreground=bad)
 
 
 def test_a_unit_that_explains_nothing_is_dropped(small: Dictionary) -> None:

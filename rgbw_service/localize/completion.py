@@ -25,6 +25,12 @@ modality goes first and W only accounts for what it cannot see:
       With ``w_merge`` > 0 a wᵢ that close to a visible detection (or to an earlier wᵢ) is taken
       for the same person and dropped: on the same scenes 0.4 m gives 79.4 / 91.4, so the
       default keeps them (a hidden person often stands right behind a visible one).
+      A wᵢ farther than ``w_near_foreground`` (0.3 m) from every candidate point (a rectangle
+      with at least ``min_support`` foreground, where someone could stand, seen or hidden) is
+      dropped: the camera sees nobody there, so the phone is outside the area or its rings are
+      wrong. Chosen on tuning seeds 500–501 (12 people, 20 s; inf / 1.0 / 0.6 / 0.3 / 0.15 m):
+      precision 79.5 → 83.9 and 79.9 → 89.0 % for −0.4 points of recall, and with 12 phones
+      outside the area (``rgbw simulate --outsiders``) 46.3 → 60.1 and 46.4 → 60.8 %.
    b. A device without wᵢ (fewer than two clean rings), or every remaining device with
       ``unit_at="fit"``, gets exactly one unit of mass (x ∈ {0, 1}: one device, one person, the
       ℓ0 form of step 1's ‖x‖₁ = N) at the point minimising ``f(x) = ½‖b − Ax‖² + ½τ‖x‖²``
@@ -184,6 +190,7 @@ def rgbw_complete(
     radius: float = 0.4,
     unit_at: Literal["w", "fit"] = "w",
     w_merge: float = 0.0,
+    w_near_foreground: float = 0.3,
 ) -> CompletionResult:
     """Steps 1–4 of the module text on one frame.
 
@@ -203,6 +210,9 @@ def rgbw_complete(
         gets a dictionary unit
     w_merge : a W unit closer than this to a visible detection or an earlier W unit is the
         same person and dropped, metres (0: never)
+    w_near_foreground : a W unit farther than this from every candidate point (a rectangle
+        with at least ``min_support`` foreground) is dropped: the camera sees nobody near
+        where the device's rings put it, metres (inf: never)
 
     Returns
     -------
@@ -210,6 +220,11 @@ def rgbw_complete(
     """
     if unit_at not in ("w", "fit"):
         raise InputError(f"unit_at: expected 'w' or 'fit', got {unit_at!r}")
+    if not w_near_foreground >= 0:  # NaN too
+        raise InputError(
+            "w_near_foreground: expected a distance ≥ 0 in metres (inf: off), "
+            f"got {w_near_foreground}"
+        )
     check_noise(noise)
     check_min_support(min_support)
     F = obs.F.astype(np.float64)
@@ -260,6 +275,10 @@ def rgbw_complete(
             near = [*visible.reshape(-1, 2).tolist(), *w_xy]
             if w_merge > 0 and near and np.min(np.hypot(*(np.array(near) - q).T)) < w_merge:
                 continue  # the same person twice
+            if np.isfinite(w_near_foreground) and not (
+                np.hypot(*(xy - q).T).min() <= w_near_foreground
+            ):
+                continue  # nobody in view near it: a phone outside the area (or a lost one)
             w_xy.append(q)
             w_dev.append(s)
         free = [s for s in free if s not in set(w_dev) and obs.device_xy[s] is None]

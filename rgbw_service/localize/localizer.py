@@ -53,6 +53,7 @@ class Params:
     complete_exclusion: float = 0.4
     complete_unit_at: Literal["w", "fit"] = "w"
     complete_w_merge: float = 0.0
+    complete_w_near_foreground: float = 0.3
 
     def __post_init__(self) -> None:
         """Refuse impossible tunables at construction, not at the first frame."""
@@ -90,6 +91,7 @@ def _complete(d: Dictionary, o: Observation, p: Params) -> CompletionResult:
         radius=p.radius,
         unit_at=p.complete_unit_at,
         w_merge=p.complete_w_merge,
+        w_near_foreground=p.complete_w_near_foreground,
     )
 
 
