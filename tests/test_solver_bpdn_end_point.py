@@ -208,3 +208,14 @@ def test_o_lassos_rounds_skip_the_check_with_the_same_result(
     # the people alone are within reach; with speckle ε is out of reach in every round
     assert calls == ["default", *([None] * 3 if seed == 0 else [0] * 3)]
     np.testing.assert_allclose(hinted, plain, atol=1e-9)
+
+
+def test_a_target_met_at_once_is_no_drift() -> None:
+    """ε² ≥ ‖b‖²: x = 0 meets it, with a residual below ε², and nothing is said."""
+    import warnings
+
+    p = _dense(12, 30, 40, 1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = positive_homotopy(p, target_residual=2.0 * np.sqrt(p.bb), nnls_after=None)
+    assert r.reached and not r.x.any() and r.residual_sq == p.bb

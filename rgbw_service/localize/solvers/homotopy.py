@@ -340,10 +340,11 @@ def positive_homotopy(
             ToleranceWarning,
             stacklevel=2,
         )
-    elif eps_sq is not None and r.reached and abs(r.residual_sq - eps_sq) > 1e-6 * max(eps_sq, 1.0):
-        # The path says it stopped at ‖b − Ax‖² = ε² but its x does not have that residual: it
-        # drifted off the path (seen near λ = 0 on ill-scaled o-lasso rounds, where ε was out
-        # of reach: the true path never gets there). The end point tells.
+    elif eps_sq is not None and r.reached and r.residual_sq > eps_sq + 1e-6 * max(eps_sq, 1.0):
+        # The path says it stopped at ‖b − Ax‖² = ε² but its x has a larger residual (below ε²
+        # is x = 0 meeting the target at once): it drifted off the path (seen near λ = 0 on
+        # ill-scaled o-lasso rounds, where ε was out of reach: the true path never gets
+        # there). The end point tells.
         r = drifted(problem, r, eps_sq)
     return r
 
