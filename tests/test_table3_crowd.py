@@ -57,16 +57,18 @@ def test_bad_crowd_overrides_name_the_field(item: str, message: str) -> None:
         crowd_overrides("indoor", [item])
 
 
-def test_table3_simulates_the_overridden_crowd(tmp_path: Path) -> None:
-    def table3(*extra: str) -> dict[str, Any]:
-        p = argparse.ArgumentParser()
-        add_arguments(p)
-        base = ["--people", "4", "--seeds", "1000", "--seconds", "4", "--calib-seconds", "30"]
-        base += ["--detector", "noisy-truth", "--workdir", str(tmp_path)]
-        return run_table3(p.parse_args(base + list(extra)))
+def _table3(workdir: Path, seconds: str, *extra: str) -> dict[str, Any]:
+    """table3 with noisy truth on one 4-person scene of held-out seed 1000."""
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    base = ["--people", "4", "--seeds", "1000", "--seconds", seconds, "--calib-seconds", "30"]
+    base += ["--detector", "noisy-truth", "--workdir", str(workdir)]
+    return run_table3(p.parse_args(base + list(extra)))
 
-    dense = table3()
-    spread = table3("--crowd", "repulse_a=20", "--crowd", "repulse_b=1")
+
+def test_table3_simulates_the_overridden_crowd(tmp_path: Path) -> None:
+    dense = _table3(tmp_path, "4")
+    spread = _table3(tmp_path, "4", "--crowd", "repulse_a=20", "--crowd", "repulse_b=1")
     assert dense["crowd_overrides"] == {}
     assert spread["crowd_overrides"] == {"repulse_a": 20.0, "repulse_b": 1.0}
     assert (tmp_path / "scene-indoor-4-1000-4s-repulse_a20-repulse_b1").is_dir()
@@ -94,3 +96,40 @@ def test_table3_refuses_a_bad_detector_before_simulating(
     with pytest.raises(InputError, match=message):
         run_table3(args)
     assert not (tmp_path / "w").exists()  # nothing was simulated
+
+
+def test_table3_with_phones_outside_the_area(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--outsiders N``: the same crowd plus N phones nobody in view carries; the rows say how
+    often each method put such a phone on a person, and the accuracy is still over the carried."""
+    from rgbw_service.experiments.table3_text import print_table3
+
+    none, some = _table3(tmp_path, "6"), _table3(tmp_path, "6", "--outsiders", "6")
+    assert none["outsiders"] == 0 and some["outsiders"] == 6
+    assert (tmp_path / "scene-indoor-4-1000-6s-outsiders6").is_dir()
+    r0, r1 = none["rows"][0], some["rows"][0]
+    for m in ("greedy", "hungarian", "temporal"):
+        assert math.isnan(r0[f"{m}_uncarried_on_person"])  # no such phone: nothing to say
+        assert 0.0 <= r1[f"{m}_uncarried_on_person"] <= 1.0
+        seed0, seed1 = r0["seeds"][0][m], r1["seeds"][0][m]
+        assert seed0["uncarried_anchors"] == 0 and seed1["uncarried_anchors"] > 20
+        assert seed1["devices"] == seed0["devices"] + 6
+    # greedy gives every phone a person while people are left: most of the outsiders' anchors
+    assert r1["greedy_uncarried_on_person"] > 0.3
+    print_table3(some)
+    assert "6 phones outside the area; their anchors put on a person" in capsys.readouterr().out
+
+
+def test_uncarried_on_person_counts_only_the_phones_nobody_carries() -> None:
+    from rgbw_service.evaluation.identity import AnchorAssignment, uncarried_on_person
+
+    anchors = [
+        AnchorAssignment(0, ("mine", "out1"), {"mine": 3, "out1": 5}),
+        AnchorAssignment(100, ("out1", "out2"), {"out1": None}),
+        AnchorAssignment(200, ("out2",), {"out2": 4}),
+    ]
+    share, pairs = uncarried_on_person(anchors, {"mine": 3})
+    assert pairs == 4 and share == pytest.approx(2 / 4)  # out1 at 0 and out2 at 200
+    share, pairs = uncarried_on_person(anchors[:1], {"mine": 3, "out1": 5})
+    assert pairs == 0 and math.isnan(share)

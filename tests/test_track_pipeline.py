@@ -85,6 +85,8 @@ def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixt
         "accuracy_when_tracked",
         "mean_confidence_after_10s",
         "calibration_error_after_10s",
+        "uncarried_anchors",
+        "uncarried_on_person",
         "left_out",
     }
     assert out["left_out"] == {}  # the readings the recording's scan left out, by reason

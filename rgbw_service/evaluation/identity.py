@@ -52,6 +52,23 @@ def assignment_accuracy(
     return (good / total if total else float("nan")), total
 
 
+def uncarried_on_person(
+    anchors: Iterable[AnchorAssignment], carrier: Mapping[str, int]
+) -> tuple[float, int]:
+    """Share of the (anchor, device) pairs of devices that nobody in the area carries (a phone
+    heard from outside, ``rgbw simulate --outsiders``) at which the method put the device on a
+    person: a phantom identity an LBS consumer would take for that person's. The number of such
+    pairs too (share NaN without any)."""
+    bad = total = 0
+    for a in anchors:
+        for dev in a.devices:
+            if dev in carrier:
+                continue
+            total += 1
+            bad += int(a.assigned.get(dev) is not None)
+    return (bad / total if total else float("nan")), total
+
+
 def scored_pairs(
     anchors: Iterable[AnchorAssignment],
     carrier: Mapping[str, int],

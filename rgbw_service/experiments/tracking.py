@@ -38,6 +38,7 @@ from typing import Any
 from rgbw_service.cli import plugins
 from rgbw_service.errors import InputError
 from rgbw_service.experiments.args import check_distinct, check_plot, check_sim, json_safe
+from rgbw_service.experiments.table3_text import print_table3
 from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.track.evaluate import (
     CURVE_EDGES_S,
@@ -57,10 +58,6 @@ from rgbw_service.track.evaluate import (
 from rgbw_service.track.metrics import mot_scores
 from rgbw_service.track.pipeline import METHODS
 
-PAPER_TABLE3 = {2: (61.7, 64.0), 4: (52.0, 57.2), 6: (45.6, 53.4), 8: (36.1, 45.3),
-                10: (27.3, 30.2), 12: (21.0, 28.6)}  # fmt: skip
-"""Paper Table 3: people → (greedy %, "our model" %)."""
-
 TUNING_SEEDS = frozenset(range(1, 10)) | frozenset(range(500, 504))
 """Seeds used for tuning: 1–9 (the tracklet model), 500–503 (with real localizers, issue #5)."""
 PERFECT = "perfect_association"
@@ -78,6 +75,8 @@ def _scene(
     """The simulator config of one scene (``crowd``: the whole crowd block, or None)."""
     scene: dict[str, Any] = {"preset": args.preset, "people": people, "seed": seed}
     scene["seconds"] = args.seconds
+    if args.outsiders:
+        scene["outsiders"] = args.outsiders
     if crowd is not None:
         scene["crowd"] = crowd
     return scene
@@ -125,8 +124,11 @@ def crowd_overrides(preset: str, items: list[str]) -> dict[str, float]:
     return out
 
 
-def _scene_name(preset: str, n: int, seed: int, seconds: float, crowd: dict[str, float]) -> str:
+def _scene_name(
+    preset: str, n: int, seed: int, seconds: float, crowd: dict[str, float], outsiders: int = 0
+) -> str:
     tag = "".join(f"-{k}{v:g}" for k, v in sorted(crowd.items()))
+    tag += f"-outsiders{outsiders}" if outsiders else ""
     return f"scene-{preset}-{n}-{seed}-{seconds:g}s{tag}"
 
 
@@ -157,6 +159,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         crowd_block = {**base, **crowd}
     calib_flags = {"seed": "--calib-offset (+ --seeds)", "seconds": "--calib-seconds"}
     scene_flags = {"people": "--people", "seed": "--seeds", "seconds": "--seconds"}
+    scene_flags["outsiders"] = "--outsiders"
     for seed in args.seeds:
         check_sim(
             _calibration(args.preset, args.calib_offset + seed, args.calib_seconds), calib_flags
@@ -176,7 +179,9 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         for seed in args.seeds:
             model = _model(workdir, args.calib_offset + seed, args.calib_seconds, args.preset)
             cfg = SimConfig.model_validate(_scene(args, n, seed, crowd_block))
-            rec_dir = workdir / _scene_name(args.preset, n, seed, args.seconds, crowd)
+            rec_dir = workdir / _scene_name(
+                args.preset, n, seed, args.seconds, crowd, args.outsiders
+            )
             if not rec_dir.exists():
                 simulate(cfg, rec_dir)
             run = run_recording(
@@ -201,6 +206,11 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                     if math.isfinite(s[k]):  # weighted like the pairs (a mean over seeds)
                         agg.setdefault(f"{m}.{k}", []).append(s[k] * s["anchors"])
                         agg.setdefault(f"{m}.{k}.anchors", []).append(s["anchors"])
+                if s["uncarried_anchors"]:
+                    agg.setdefault(f"{m}.phantom", []).append(
+                        s["uncarried_on_person"] * s["uncarried_anchors"]
+                    )
+                    agg.setdefault(f"{m}.phantom.anchors", []).append(s["uncarried_anchors"])
                 agg.setdefault(f"{m}.anchors", []).append(s["anchors"])
                 _pool(curves.setdefault(m, {}), n, accuracy_curve(run.anchors[m], run))
             if args.perfect_association:
@@ -227,6 +237,10 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             for k in ("mean_confidence_after_10s", "calibration_error_after_10s"):
                 n_k = sum(agg.get(f"{m}.{k}.anchors", []))
                 row[f"{m}_{k}"] = sum(agg.get(f"{m}.{k}", [])) / n_k if n_k else math.nan
+            n_u = sum(agg.get(f"{m}.phantom.anchors", []))
+            row[f"{m}_uncarried_on_person"] = (
+                sum(agg.get(f"{m}.phantom", [])) / n_u if n_u else math.nan
+            )
         row["crowd"] = dataclasses.asdict(crowd_stats(scenes))
         row["mota"] = sum(agg["mota"]) / len(agg["mota"])
         row["idf1"] = sum(agg["idf1"]) / len(agg["idf1"])
@@ -246,6 +260,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         "params": dataclasses.asdict(params),
         "overrides": list(args.param),
         "crowd_overrides": crowd,
+        "outsiders": args.outsiders,
         "perfect_association": bool(args.perfect_association),
         "detector_note": "truth + noise, NOT a localizer" if is_noisy_truth(args.detector) else "",
         "preset": args.preset,
@@ -255,38 +270,6 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         "curve_edges_s": [e if math.isfinite(e) else None for e in CURVE_EDGES_S],
         "curve": curve_out,
     }
-
-
-def _print(out: dict[str, Any]) -> None:
-    note = f" ({out['detector_note']})" if out["detector_note"] else ""
-    print(f"Table 3 — detector {out['detector']}{note}, {out['preset']}, seeds {out['seeds']}")
-    if out["overrides"]:
-        print(f"temporal parameters overridden: {', '.join(out['overrides'])}")
-    if out["crowd_overrides"]:
-        crowd = ", ".join(f"{k}={v:g}" for k, v in sorted(out["crowd_overrides"].items()))
-        print(f"crowd model overridden: {crowd}")
-    extra = " | perfect association≥10s (diagnostic)" if out["perfect_association"] else ""
-    print("people | paper greedy | paper model | greedy | hungarian | temporal | temporal≥10s "
-          "| tracked | MOTA  | IDF1  | same track s | conf (ECE) | spacing m | speed m/s"
-          + extra)  # fmt: skip
-    for r in out["rows"]:
-        pg, pm = PAPER_TABLE3.get(r["people"], (math.nan, math.nan))
-        print(
-            f"{r['people']:6d} | {pg:11.1f}% | {pm:10.1f}% | {100 * r['greedy_accuracy']:5.1f}% "
-            f"| {100 * r['hungarian_accuracy']:8.1f}% | {100 * r['temporal_accuracy']:7.1f}% "
-            f"| {100 * r['temporal_accuracy_after_10s']:11.1f}% "
-            f"| {100 * r['temporal_carrier_tracked']:6.1f}% | {r['mota']:.3f} "
-            f"| {r['idf1']:.3f} | {r['same_track_s']:4.1f} ({r['same_track_weighted_s']:.1f}) "
-            f"| {r['temporal_mean_confidence_after_10s']:.2f} "
-            f"({r['temporal_calibration_error_after_10s']:.2f}) "
-            f"| {r['crowd']['spacing_median']:.2f} ({r['crowd']['spacing_p10']:.2f}–"
-            f"{r['crowd']['spacing_p90']:.2f}) | {r['crowd']['moving_speed_median']:.2f}"
-            + (
-                f" | {100 * r['perfect_association_after_10s']:.1f}%"
-                if "perfect_association_after_10s" in r
-                else ""
-            )
-        )
 
 
 def _pool(
@@ -397,6 +380,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="override a field of the preset's crowd model for the scenes (repeatable; e.g. "
         "repulse_a=6; see docs/simulator.md)",
     )
+    p.add_argument(
+        "--outsiders",
+        type=int,
+        default=0,
+        help="phones heard from outside the area in every scene (default 0; docs/simulator.md, "
+        "Outsiders): the table adds the share of their anchors put on a person",
+    )
     p.add_argument("--plot", type=Path, default=None, help="write the accuracy-vs-time plot")
     p.add_argument("--json", action="store_true", help="print JSON")
 
@@ -406,7 +396,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(json_safe(out)))
     else:
-        _print(out)
+        print_table3(out)
     if args.plot is not None:
         _plot(out, args.plot)
     return 0

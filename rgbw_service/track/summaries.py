@@ -16,6 +16,7 @@ from rgbw_service.evaluation.identity import (
     AnchorAssignment,
     assignment_accuracy,
     confidence_calibration,
+    uncarried_on_person,
 )
 from rgbw_service.track.pipeline import IdentityRun
 
@@ -53,6 +54,7 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
     conf10, ece10, _ = confidence_calibration(
         anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
     )
+    phantom, uncarried = uncarried_on_person(anchors, run.carrier)
     return {
         "method": method,
         "devices": len(run.first_heard),
@@ -62,6 +64,8 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
         **tracked_summary(run, method),
         "mean_confidence_after_10s": conf10,
         "calibration_error_after_10s": ece10,
+        "uncarried_anchors": uncarried,
+        "uncarried_on_person": phantom,
     }
 
 
