@@ -348,6 +348,14 @@ def test_clock_rules_ahead_of_and_behind_the_camera(daemon: Daemon) -> None:
     assert c["fuser:late_rss"] == 1
     assert c["fuser:rss"] == 2 + 1  # the one 5 s ahead, the late one, the mark
     assert c["rss_received"] == 5 + 1  # all passed the layout checks
+    # the status names whose clock is off: dev1, its four samples by reason, and the offset
+    # of the newest (the late one: ~100 ms behind the camera's time)
+    [reply] = list(daemon.lbs.get("rgbw/lab/status/**", timeout=5.0))
+    assert reply.ok is not None
+    [row] = msgpack.unpackb(reply.ok.payload.to_bytes())["rss_clock_suspects"]
+    assert row["device"] == "dev1" and row["samples"] == 4
+    assert (row["future"], row["expired"], row["late"]) == (2, 1, 1)
+    assert -10_000 < row["offset_ms"] < 0 and 0 <= row["last_ms_ago"] < 60_000
     daemon.put(FG, fg_map(t - 500))  # older than the frame processed, within --skew-ms
     assert daemon.settle("fuser:late_frames", 1).get("fuser:clock_steps", 0) == 0
     daemon.put(FG, fg_map(t - 60_000))  # the camera's clock stepped back a minute
