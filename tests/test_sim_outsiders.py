@@ -56,7 +56,7 @@ def test_outsiders_stay_in_their_band_and_walk() -> None:
     site = default_site()
     channel = RadioChannel(site, SimConfig().radio, np.random.default_rng(0))
     p = OutsiderParams(near_m=2.0, far_m=5.0, standing=0.0)
-    out = Outsiders(site.ground, channel, p, 20, seed=3, now_ms=0.0)
+    out = Outsiders(site, channel, p, 20, seed=3, now_ms=0.0)
     start = out.xy.copy()
     for _ in range(600):  # 40 s
         out.step(1.0 / 15.0)

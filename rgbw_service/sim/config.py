@@ -28,6 +28,14 @@ class _Frozen(BaseModel):
     )
 
 
+def _ordered(block: BaseModel, *pairs: tuple[str, str]) -> None:
+    """Refuse a block whose ``lo`` field exceeds its ``hi`` field, for each (lo, hi) name pair."""
+    for lo, hi in pairs:
+        a, b = getattr(block, lo), getattr(block, hi)
+        if a > b:
+            raise ValueError(f"{lo} ({a}) must not exceed {hi} ({b})")
+
+
 class CrowdParams(_Frozen):
     """Pedestrian motion (a social-force model with hard non-overlap; ``crowd.py``)."""
 
@@ -48,13 +56,12 @@ class CrowdParams(_Frozen):
 
     @model_validator(mode="after")
     def _ranges(self) -> CrowdParams:
-        for lo, hi, name in (
-            (self.speed_min, self.speed_max, "speed"),
-            (self.pause_min_s, self.pause_max_s, "pause"),
-            (self.body_radius_min, self.body_radius_max, "body_radius"),
-        ):
-            if lo > hi:
-                raise ValueError(f"{name}_min ({lo}) must not exceed {name}_max ({hi})")
+        _ordered(
+            self,
+            ("speed_min", "speed_max"),
+            ("pause_min_s", "pause_max_s"),
+            ("body_radius_min", "body_radius_max"),
+        )
         if self.max_speed < self.speed_max:
             raise ValueError(f"max_speed ({self.max_speed}) must be ≥ speed_max")
         return self
@@ -89,10 +96,7 @@ class OutsiderParams(_Frozen):
 
     @model_validator(mode="after")
     def _ranges(self) -> OutsiderParams:
-        if self.near_m > self.far_m:
-            raise ValueError(f"near_m ({self.near_m}) must not exceed far_m ({self.far_m})")
-        if self.speed_min > self.speed_max:
-            raise ValueError(f"speed_min ({self.speed_min}) must not exceed speed_max")
+        _ordered(self, ("near_m", "far_m"), ("speed_min", "speed_max"))
         return self
 
 

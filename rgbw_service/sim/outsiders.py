@@ -27,7 +27,7 @@ import numpy as np
 from rgbw_service.sim.config import OutsiderParams
 from rgbw_service.sim.ids import DeviceIds
 from rgbw_service.sim.radio import Bodies, RadioChannel
-from rgbw_service.site.model import Ground
+from rgbw_service.site.model import Ground, Site
 from rgbw_service.wire.codec import RssSample
 
 STREAM = 7
@@ -45,13 +45,13 @@ def _outside(ground: Ground, xy: np.ndarray) -> np.ndarray:
 class Outsiders:
     """``count`` outsiders with phones, advanced with :meth:`step`, heard with :meth:`samples`.
 
-    ``channel`` is the scene's radio: the outsiders' own channel shares its true law (the
-    antennas' rss0, β and pattern) and its parameters, with its own random stream.
+    ``channel`` is the scene's radio: the outsiders' own channel (``radio``) shares its true law
+    (the antennas' rss0, β and pattern) and its parameters, with its own random stream.
     """
 
     def __init__(
         self,
-        ground: Ground,
+        site: Site,
         channel: RadioChannel,
         params: OutsiderParams,
         count: int,
@@ -61,9 +61,9 @@ class Outsiders:
         ss = np.random.SeedSequence(seed, spawn_key=(STREAM,))
         s_pos, s_ids, s_radio = ss.spawn(3)
         self.p = params
-        self.ground = ground
+        self.ground = site.ground
         self.rng = np.random.default_rng(s_pos)
-        self.radio = RadioChannel.sharing_law(channel, np.random.default_rng(s_radio))
+        self.radio = RadioChannel(site, channel.p, np.random.default_rng(s_radio), law_of=channel)
         self.radio.extra_loss_db = params.wall_db
         ids = DeviceIds(np.random.default_rng(s_ids))
         self.ids = ID_BASE + np.arange(count, dtype=np.int64)

@@ -67,38 +67,43 @@ class RadioChannel:
     site : the site; its antennas' positions and nominal parameters
     params : channel parameters
     rng : the radio's own random stream
+    law_of : a channel whose true law (the antennas' rss0, β and pattern) this one shares
+        instead of drawing its own (the outsiders' phones of :mod:`.outsiders`)
     """
 
-    def __init__(self, site: Site, params: RadioParams, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        site: Site,
+        params: RadioParams,
+        rng: np.random.Generator,
+        *,
+        law_of: RadioChannel | None = None,
+    ) -> None:
         self.p = params
         self.rng = rng
         ants = site.antennas
         self.antenna_ids = tuple(a.id for a in ants)
         k = len(ants)
         self.xyz = np.array([[a.x, a.y, a.z] for a in ants], dtype=float).reshape(k, 3)
-        nominal_rss0 = np.array([a.rss0 for a in ants], dtype=float)
-        # the true law of each antenna, unknown to anyone reading the recording
-        self.rss0 = nominal_rss0 + params.rss0_bias + rng.normal(0.0, params.rss0_spread, k)
-        self.beta = params.beta_true + rng.uniform(-params.beta_spread, params.beta_spread, k)
-        # antenna pattern: first and second azimuthal harmonics with random phases
-        c = rng.uniform(0.4, 1.0, (k, 2))
-        c /= c.sum(axis=1, keepdims=True)
-        self.aniso_amp = params.aniso_db * c
-        self.aniso_phase = rng.uniform(-np.pi, np.pi, (k, 2))
+        self.rss0: np.ndarray
+        self.beta: np.ndarray
+        self.aniso_amp: np.ndarray
+        self.aniso_phase: np.ndarray
+        if law_of is not None:
+            self.rss0, self.beta = law_of.rss0, law_of.beta
+            self.aniso_amp, self.aniso_phase = law_of.aniso_amp, law_of.aniso_phase
+        else:
+            nominal_rss0 = np.array([a.rss0 for a in ants], dtype=float)
+            # the true law of each antenna, unknown to anyone reading the recording
+            self.rss0 = nominal_rss0 + params.rss0_bias + rng.normal(0.0, params.rss0_spread, k)
+            self.beta = params.beta_true + rng.uniform(-params.beta_spread, params.beta_spread, k)
+            # antenna pattern: first and second azimuthal harmonics with random phases
+            c = rng.uniform(0.4, 1.0, (k, 2))
+            c /= c.sum(axis=1, keepdims=True)
+            self.aniso_amp = params.aniso_db * c
+            self.aniso_phase = rng.uniform(-np.pi, np.pi, (k, 2))
         self.phones: list[_Phone] = []
         self.extra_loss_db = 0.0  # on every link (a wall: sim/outsiders.py)
-
-    @classmethod
-    def sharing_law(cls, other: RadioChannel, rng: np.random.Generator) -> RadioChannel:
-        """A channel with ``other``'s parameters and true law (antennas' rss0, β, pattern) and
-        no phones, drawing from ``rng``: the outsiders' phones of :mod:`.outsiders`."""
-        new = cls.__new__(cls)
-        new.p, new.rng, new.antenna_ids, new.xyz = other.p, rng, other.antenna_ids, other.xyz
-        new.rss0, new.beta = other.rss0, other.beta
-        new.aniso_amp, new.aniso_phase = other.aniso_amp, other.aniso_phase
-        new.phones = []
-        new.extra_loss_db = other.extra_loss_db
-        return new
 
     def true_law(self, d3: np.ndarray) -> np.ndarray:
         """Mean RSS of the true law at 3-D distances of shape (..., K), dBm (Eq. 2)."""

@@ -91,9 +91,7 @@ class _Scene:
         )
         self.grid = GroundGrid(site.ground)
         self.outsiders = (
-            Outsiders(
-                site.ground, self.radio, config.outside, config.outsiders, config.seed, EPOCH_MS
-            )
+            Outsiders(site, self.radio, config.outside, config.outsiders, config.seed, EPOCH_MS)
             if self.radio is not None and config.outsiders > 0
             else None
         )
