@@ -210,24 +210,25 @@ def test_localizer_more_devices_than_detections() -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation: under localizer noise the tracks fragment, the device is often "
-    "unassigned or below the relinker's confidence when its person's new track is born, and "
-    "the public id is not kept (noisy truth: tests/test_track_identity.py)",
+    reason="known limitation: under localizer noise the tracks fragment every few seconds "
+    "even in this sparse scene, the device is often unassigned or below the relinker's "
+    "confidence when its person's new track is born, and the public id is not kept (kept in "
+    "3 of these 12 scenes; noisy truth: tests/test_track_identity.py)",
 )
 def test_localizer_leave_and_reenter_keeps_the_public_id() -> None:
     kept = 0
-    for seed in (17, 18, 19):
+    for seed in range(17, 29):
         sc = LocalizerScene(2, seed=seed)
         carried = {"d0": 0, "d1": 1}
 
         def public_of_d0(a: dict[str, DeviceAssignment], sc: LocalizerScene = sc) -> int | None:
-            recs = person_records(sc.tracks, a, sc.relink)
+            recs = person_records(sc.tracks, a, sc.relink)  # this frame's tracks
             return next((r.track for r in recs if r.device == "d0"), None)
 
-        before = [public_of_d0(a) for a in sc.run(carried, 12.0)]
+        before = [public_of_d0(sc.step(carried)) for _ in range(int(12.0 * FPS))]
         sc.run(carried, 3.0, visible=lambda i: i != 0)  # person 0 leaves the view
-        after = [public_of_d0(a) for a in sc.run(carried, 8.0)]
+        after = [public_of_d0(sc.step(carried)) for _ in range(int(8.0 * FPS))]
         last_before = next((x for x in reversed(before) if x is not None), None)
         last_after = next((x for x in reversed(after) if x is not None), None)
         kept += int(last_before is not None and last_after == last_before)
-    assert kept >= 2
+    assert kept >= 8

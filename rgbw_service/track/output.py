@@ -1,8 +1,8 @@
 """Per-frame person records: position, track id, device, confidence and error radius.
 
 :class:`DeviceRelinker` is the re-identification by device: when a track is born and a device
-whose previous track died is assigned to it, the new track takes the old track's public id, so
-a person keeps one id across an occlusion or a walk out of view.
+whose previous track died, or only coasts, is assigned to it, the new track takes the old
+track's public id, so a person keeps one id across an occlusion or a walk out of view.
 """
 
 from __future__ import annotations
@@ -65,7 +65,12 @@ class DeviceRelinker:
     forget_ms : a device not confidently assigned for this long no longer re-links, and is
         forgotten (the state stays bounded when phones change their addresses), ms
 
-    Only the live tracks' ids are kept (tracker ids are never reused).
+    A track takes a public id once, the first time a device is confidently assigned to it:
+    the device's previous public id when no live track holds it, or when the track holding
+    it is coasting (not detected at this frame: the person's old track, which the tracker has
+    not deleted yet, while the person goes on under a new one). The coasting track then goes
+    on under the new track's tracker id. Otherwise the track keeps its own tracker id. Only
+    the live tracks' ids are kept (tracker ids are never reused, so public ids stay unique).
     """
 
     def __init__(self, *, min_confidence: float = 0.8, forget_ms: int = 600_000) -> None:
@@ -92,17 +97,25 @@ class DeviceRelinker:
         if not alive.issuperset(self._public):
             self._public = {k: v for k, v in self._public.items() if k in alive}
         now = t if t is not None else max((s.t for s in tracks), default=None)
-        taken = {self.public(tid) for tid in alive if tid in self._public}
+        holder = {self._public[tid]: tid for tid in alive if tid in self._public}
+        detected = {s.track for s in tracks if s.detected}
         for dev, a in sorted(assigned.items()):
             if a.track is None or a.confidence < self.min_confidence:
                 continue
             owner = self._device_owner.get(dev)
-            new = a.track not in self._public
-            if new and owner is not None and owner not in taken:
-                self._public[a.track] = owner
-                taken.add(owner)
-            elif new:
-                self._public[a.track] = a.track
+            if a.track not in self._public:
+                old = holder.get(owner) if owner is not None else None
+                if owner is not None and (old is None or old not in detected):
+                    # the device's person is on this new track: it takes the id; a coasting
+                    # track that still holds it (the person's old track, not yet deleted)
+                    # goes on under the new track's tracker id, which nobody holds
+                    if old is not None:
+                        self._public[old] = a.track
+                        holder[a.track] = old
+                    self._public[a.track] = owner
+                else:
+                    self._public[a.track] = a.track
+                holder[self._public[a.track]] = a.track
             self._device_owner[dev] = self.public(a.track)
             if now is not None:
                 self._device_t[dev] = now
