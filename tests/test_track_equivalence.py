@@ -87,6 +87,35 @@ def test_array_model_equals_dict_model(
     assert started > 30 and rebirths > 0 and assigned > 0
 
 
+def test_column_compaction_equals_dict_model() -> None:
+    """A burst of tracks (40 people, then 4): the columns of the forgotten tracklets are given
+    back, and every answer is the same as the dict model's."""
+    walkers = Walkers(40, seed=4)
+    rng = np.random.default_rng(4)
+    tracker = Tracker()
+    params = TemporalParams(relink_ms=2000, active_ms=1500)
+    new, ref = (
+        TemporalIdentity(ANTENNAS, 5.66, params),
+        ReferenceTemporalIdentity(ANTENNAS, 5.66, params),
+    )
+    widest = 0
+    for k in range(int(20 * FPS)):
+        xy = walkers.step()
+        t = round(k * 1000 / FPS)
+        show = xy if k < 8 * FPS else xy[:4]
+        tracks = tracker.update(t, noisy_detections(show, rng, false_alarms=0.2))
+        for m in (new, ref):
+            m.on_tracklets(tracker.events)
+        obs = [observation(f"d{i}", xy[i], rng) for i in range(10) if rng.random() < 0.3]
+        for m in (new, ref):
+            m.observe(t, obs, tracks)
+        assert new.assign(t, tracks) == ref.assign(t, tracks), k
+        devs = sorted(new.active(t))
+        assert np.array_equal(new.scores(devs, tracks), ref.scores(devs, tracks))
+        widest = max(widest, new._has.shape[1])
+    assert widest >= 64 and new._has.shape[1] <= 32
+
+
 def test_forget_ids_equals_dict_model() -> None:
     walkers = Walkers(4, seed=3)
     rng = np.random.default_rng(3)

@@ -88,12 +88,12 @@ class TemporalIdentity:
     site's antenna ids, and W positions finite (InputError otherwise, before any state changes).
 
     The chain states live in arrays with one row per device and one column per tracklet
-    (a column is reused once its tracklet is forgotten): the score S (D, K), the filter's
-    mean m (D, K, A, 2) and covariance P (D, K, A, 2, 2), the last update time (D, K) and
-    whether the state exists (D, K). S is 0 where there is no state; column 0 never holds
-    one and keeps the prior (m₀, P₀) that fresh states are copied from. Each step works on
-    whole rows or columns, so its cost grows with devices × tracklets as array operations,
-    not as Python loops.
+    (a column is reused once its tracklet is forgotten, and the arrays shrink when most of
+    them are free): the score S (D, K), the filter's mean m (D, K, A, 2) and covariance
+    P (D, K, A, 2, 2), the last update time (D, K) and whether the state exists (D, K). S is
+    0 where there is no state; column 0 never holds one and keeps the prior (m₀, P₀) that
+    fresh states are copied from. Each step works on whole rows or columns, so its cost
+    grows with devices × tracklets as array operations, not as Python loops.
     """
 
     _score: np.ndarray
@@ -202,6 +202,19 @@ class TemporalIdentity:
         self._rows, self._free_rows = len(live), []
         self._alloc(max(8, 2 * len(live)), self._has.shape[1])
 
+    def _compact_cols(self) -> None:
+        """Give the memory of forgotten tracklets back, as :meth:`_compact_rows` does for
+        devices: keep column 0 and the live columns, in their order, in arrays of twice their
+        number (at least 16). A burst of tracklets (a crowd of phantoms, or many devices each
+        placed by a W-only localizer) otherwise kept the arrays at their largest for good."""
+        live = sorted(self._col.items(), key=lambda item: item[1])
+        keep = np.array([0] + [col for _, col in live], dtype=np.intp)
+        self._score, self._m, self._P = self._score[:, keep], self._m[:, keep], self._P[:, keep]
+        self._t, self._has = self._t[:, keep], self._has[:, keep]
+        self._col = {k: i + 1 for i, (k, _) in enumerate(live)}
+        self._free = []
+        self._alloc(self._has.shape[0], max(16, 2 * len(keep)))
+
     def _tracklet_col(self, tracklet: int) -> int:
         col = self._col.get(tracklet)
         if col is None:
@@ -231,6 +244,8 @@ class TemporalIdentity:
             self._died.pop(k, None)
         if cut:
             self.forget_ids(cut)
+            if self._has.shape[1] > 16 and 4 * (len(self._col) + 1) < self._has.shape[1]:
+                self._compact_cols()
 
     def _start(self, started: Sequence[Tracklet]) -> None:
         """Every device's state on the new tracklets: the best of each one's candidates.
