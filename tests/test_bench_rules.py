@@ -54,6 +54,8 @@ def no_scene(monkeypatch: pytest.MonkeyPatch) -> None:
         (["serve", "--people", "0"], "--people"),
         (["serve", "--people", "61"], "--people"),
         (["serve", "--devices", "3"], "--devices"),  # fewer than the 12 people's phones
+        (["serve", "--outsiders", "-1"], "--outsiders"),
+        (["serve", "--devices", "20", "--outsiders", "10"], "--devices"),  # < 12 + 10
         (["serve", "--seconds", "0"], "--seconds"),
         (["serve", "--seconds", "nan"], "--seconds"),
         (["serve", "--wait-ms", "-1"], "--wait-ms"),
@@ -99,10 +101,12 @@ def test_cached_scenes_are_keyed_by_their_settings(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     made: list[str] = []
+    calls: list[tuple[str, ...]] = []
 
     def fake_rgbw(*args: str) -> None:
         out = Path(args[args.index("-o") + 1])
         made.append(out.name)
+        calls.append(args)
         if args[0] == "calibrate":
             out.write_bytes(b"")  # the model file
         else:
@@ -118,6 +122,10 @@ def test_cached_scenes_are_keyed_by_their_settings(
     assert again == c
     assert a.model == b.model != c.model and a.calibration != c.calibration
     assert len(made) == 3 + 1 + 3  # calib, model, crowd; crowd; calib, model, crowd
+    assert not any("--outsiders" in args for args in calls)
+    d = serve_scene.prepare(tmp_path, people=12, seconds=30.0, seed=8, outsiders=12)
+    assert d.recording not in (a.recording, b.recording, c.recording) and d.model == c.model
+    assert calls[-1][calls[-1].index("--outsiders") + 1] == "12" and len(made) == 8
 
 
 def _fake_latency(*_: object, **__: object) -> dict[str, Any]:

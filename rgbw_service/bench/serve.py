@@ -265,17 +265,30 @@ def run_latency(
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--people", type=int, default=12)
-    p.add_argument("--devices", type=int, default=100, help="devices heard in all")
+    p.add_argument("--people", type=int, default=12, help="people in the scene, each with a phone")
+    p.add_argument(
+        "--devices",
+        type=int,
+        default=100,
+        help="devices heard in all: the people's, the --outsiders, and extra devices whose RSS "
+        "is random per antenna (a worst case: junk no phone sends)",
+    )
+    p.add_argument(
+        "--outsiders",
+        type=int,
+        default=0,
+        help="of the --devices, phones heard through a wall from outside the area, simulated "
+        "with the scene (rgbw simulate --outsiders: plausible RSS)",
+    )
     p.add_argument("--seconds", type=float, default=30.0, help="length of the scene")
-    p.add_argument("--method", default="cascade")
-    p.add_argument("--wait-ms", type=int, default=150)
+    p.add_argument("--method", default="cascade", help="rgbw-serve --method")
+    p.add_argument("--wait-ms", type=int, default=150, help="rgbw-serve --wait-ms")
     p.add_argument("--fixed-wait", action="store_true", help="rgbw-serve --fixed-wait")
     p.add_argument("--cameras", type=int, default=1, help="sites served at once, one daemon each")
     p.add_argument(
         "--minutes", type=float, default=None, help="loop the scene this long (memory run)"
     )
-    p.add_argument("--seed", type=int, default=7)
+    p.add_argument("--seed", type=int, default=7, help="the scene's seed (its walk: seed + 1000)")
     p.add_argument(
         "--no-self-calibration",
         dest="self_calibration",
@@ -283,17 +296,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="rgbw-serve --no-self-calibration (no model refits, so no model swaps)",
     )
     p.add_argument("--workdir", type=Path, default=None, help="cache the simulated scenes here")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
 
 
 def check_args(args: argparse.Namespace) -> None:
     """Refuse bad flags before the scenes are simulated (InputError naming the flag)."""
     if not 1 <= args.people <= 60:
         raise InputError(f"--people: expected a number of people in [1, 60], got {args.people}")
-    if args.devices < args.people:
+    if args.outsiders < 0:
+        raise InputError(f"--outsiders: expected 0 or more phones, got {args.outsiders}")
+    if args.devices < args.people + args.outsiders:
         raise InputError(
-            f"--devices: expected at least --people ({args.people}) devices heard in all, "
-            f"got {args.devices}"
+            f"--devices: expected at least --people + --outsiders ({args.people} + "
+            f"{args.outsiders}) devices heard in all, got {args.devices}"
         )
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= 24 * 3600):
         raise InputError(f"--seconds: expected a duration in (0, 86400] s, got {args.seconds:g}")
@@ -314,8 +329,10 @@ def run(args: argparse.Namespace) -> int:
     check_args(args)
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="rgbw-bench-serve-"))
     workdir.mkdir(parents=True, exist_ok=True)
-    prep = prepare(workdir, people=args.people, seconds=args.seconds, seed=args.seed)
-    extra = max(args.devices - args.people, 0)
+    prep = prepare(
+        workdir, people=args.people, seconds=args.seconds, seed=args.seed, outsiders=args.outsiders
+    )
+    extra = max(args.devices - args.people - args.outsiders, 0)
     res = run_latency(
         prep,
         method=args.method,
@@ -332,6 +349,8 @@ def run(args: argparse.Namespace) -> int:
     res["settings"] = {
         "people": args.people,
         "devices": args.devices,
+        "outsiders": args.outsiders,
+        "random_rss_devices": extra,
         "fps": 15,
         "rss_hz_extra": 5,
         "wait_ms": args.wait_ms,
@@ -348,7 +367,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(machine_line())
     print(
-        f"{args.people} people, {args.devices} devices, method {args.method}, "
+        f"{args.people} people, {args.devices} devices ({args.outsiders} outside the area, "
+        f"{extra} random RSS), method {args.method}, "
         f"fuser wait ≤ {args.wait_ms} ms ({'fixed' if args.fixed_wait else 'adaptive'}, "
         f"RSS delay estimate {res['rss_delay_ms']} ms), {res['frames_sent']} frames, "
         f"{res['rss_sent']} RSS"

@@ -28,12 +28,17 @@ def _rgbw(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "rgbw_service.cli.main", *args], check=True)
 
 
-def prepare(workdir: Path, *, people: int, seconds: float, seed: int) -> Prepared:
+def prepare(
+    workdir: Path, *, people: int, seconds: float, seed: int, outsiders: int = 0
+) -> Prepared:
     """Simulate a calibration walk and a crowd, fit the radio model (cached in ``workdir``,
     under names that hold every setting they were made with, so a rerun with other settings
-    does not reuse them)."""
+    does not reuse them). ``outsiders``: phones heard from outside the area, simulated with
+    the crowd (``rgbw simulate --outsiders``)."""
     calib, model = workdir / f"calib-{seed + 1000}", workdir / f"model-{seed + 1000}.rgbw"
     crowd = workdir / f"crowd-{people}-{seconds:g}s-seed{seed}"
+    if outsiders:
+        crowd = crowd.with_name(f"{crowd.name}-outsiders{outsiders}")
     if not (calib / "stream.msgpack").exists():
         _rgbw(
             "simulate",
@@ -56,6 +61,7 @@ def prepare(workdir: Path, *, people: int, seconds: float, seed: int) -> Prepare
             str(seed),
             "--seconds",
             str(seconds),
+            *(("--outsiders", str(outsiders)) if outsiders else ()),
             "-o",
             str(crowd),
         )
