@@ -62,6 +62,7 @@ from rgbw_service.track.identity.base import (
     track_positions,
     w_position,
 )
+from rgbw_service.track.identity.chain_arrays import ChainArrays
 from rgbw_service.track.identity.numeric import logsumexp as logsumexp
 from rgbw_service.track.identity.params import TemporalParams as TemporalParams
 from rgbw_service.track.identity.position import position_evidence
@@ -73,7 +74,7 @@ from rgbw_service.track.tracklets import Tracklet, TrackletEvents
 _BIG = 1e9
 
 
-class TemporalIdentity:
+class TemporalIdentity(ChainArrays):
     """Accumulates ring evidence per (device, tracklet) and assigns devices to tracks.
 
     Parameters
@@ -88,20 +89,10 @@ class TemporalIdentity:
     site's antenna ids, and W positions finite (InputError otherwise, before any state changes).
 
     The chain states live in arrays with one row per device and one column per tracklet
-    (a column is reused once its tracklet is forgotten, and the arrays shrink when most of
-    them are free): the score S (D, K), the filter's mean m (D, K, A, 2) and covariance
-    P (D, K, A, 2, 2), the last update time (D, K) and whether the state exists (D, K). S is
-    0 where there is no state; column 0 never holds one and keeps the prior (m₀, P₀) that
-    fresh states are copied from. Each step works on whole rows or columns, so its cost
-    grows with devices × tracklets as array operations, not as Python loops.
+    (:mod:`.chain_arrays`: rows and columns are reused, and the arrays shrink when most of them
+    are free). Each step works on whole rows or columns, so its cost grows with devices ×
+    tracklets as array operations, not as Python loops.
     """
-
-    _score: np.ndarray
-    _m: np.ndarray
-    _P: np.ndarray
-    _t: np.ndarray
-    _has: np.ndarray
-    _last_t: np.ndarray
 
     def __init__(
         self,
@@ -121,13 +112,8 @@ class TemporalIdentity:
         n = len(self._ant)
         self._m0 = np.tile([self._L, p.prior_slope], (n, 1))
         self._P0 = np.tile(np.diag([p.prior_offset_sd**2, p.prior_slope_sd**2]), (n, 1, 1))
-        self._row: dict[str, int] = {}  # device → row
-        self._rows = 0  # rows ever used (the forgotten ones are in _free_rows)
-        self._free_rows: list[int] = []
+        super().__init__(self._m0, self._P0)
         self._swept = 0  # when forgotten devices were last looked for, UNIX ms
-        self._col: dict[int, int] = {}  # tracklet → column
-        self._free: list[int] = []  # columns of forgotten tracklets
-        self._alloc(8, 16)
         self._last: dict[str, int] = {}
         self._first: dict[str, int] = {}
         self._died: dict[int, int] = {}  # tracklet → UNIX ms it died
@@ -140,92 +126,18 @@ class TemporalIdentity:
         half = 0.5 * float(np.hypot(g.x_max - g.x_min, g.y_max - g.y_min))
         return cls({a.id: (a.x, a.y) for a in site.antennas}, half, params)
 
-    # -- state arrays ----------------------------------------------------------------------------
-    def _alloc(self, rows: int, cols: int) -> None:
-        """(Re)allocate the state arrays for ``rows`` devices × ``cols`` tracklets, keeping
-        what they hold."""
-        A = len(self._ant)
-        old: np.ndarray | None = getattr(self, "_has", None)
-        score = np.zeros((rows, cols), order="F")  # see _start_batch
-        m = np.zeros((rows, cols, A, 2))
-        P = np.zeros((rows, cols, A, 2, 2))
-        t = np.zeros((rows, cols), dtype=np.int64)
-        has = np.zeros((rows, cols), dtype=bool)
-        last = np.zeros(rows, dtype=np.int64)
-        if old is not None:
-            r, c = old.shape
-            score[:r, :c], m[:r, :c], P[:r, :c] = self._score, self._m, self._P
-            t[:r, :c], has[:r, :c], last[:r] = self._t, self._has, self._last_t
-        m[:, 0], P[:, 0] = self._m0, self._P0  # column 0: no state, the prior of a fresh one
-        self._score, self._m, self._P, self._t, self._has = score, m, P, t, has
-        self._last_t = last  # row → last time heard (the ``t`` of a fresh chain)
-
-    def _device_row(self, device: str) -> int:
-        row = self._row.get(device)
-        if row is None:
-            if self._free_rows:
-                row = self._free_rows.pop()
-            else:
-                row, self._rows = self._rows, self._rows + 1
-                if row >= self._has.shape[0]:
-                    self._alloc(2 * self._has.shape[0], self._has.shape[1])
-            self._row[device] = row
-            self._has[row], self._score[row] = False, 0.0  # states a sweep may have left
-        return row
-
+    # -- devices -------------------------------------------------------------------------------
     def _forget_devices(self, t: int) -> None:
         """Give back the rows of the devices not heard for ``forget_ms`` (every 10 s at most)."""
         if t - self._swept < 10_000:
             return
         self._swept = t
         for dev in [d for d, last in self._last.items() if t - last > self.params.forget_ms]:
-            row = self._row.pop(dev, None)
-            if row is not None:
-                self._has[row], self._score[row] = False, 0.0
-                self._free_rows.append(row)
+            self._release_row(dev)
             del self._last[dev]
             self._first.pop(dev, None)
             self._pos.pop(dev, None)
-        if self._has.shape[0] > 8 and 4 * len(self._row) < self._has.shape[0]:
-            self._compact_rows()
-
-    def _compact_rows(self) -> None:
-        """Give the memory of forgotten devices back: keep the live rows, in their order, in
-        arrays of twice their number (at least 8). Rows are found through ``_row`` only, so the
-        states, scores and assignments are the same; without this, a burst of device ids (phones
-        changing addresses, or junk) kept the arrays at their largest size for good."""
-        live = sorted(self._row.items(), key=lambda item: item[1])
-        keep = np.array([row for _, row in live], dtype=np.intp)
-        self._score, self._m, self._P = self._score[keep], self._m[keep], self._P[keep]
-        self._t, self._has, self._last_t = self._t[keep], self._has[keep], self._last_t[keep]
-        self._row = {dev: i for i, (dev, _) in enumerate(live)}
-        self._rows, self._free_rows = len(live), []
-        self._alloc(max(8, 2 * len(live)), self._has.shape[1])
-
-    def _compact_cols(self) -> None:
-        """Give the memory of forgotten tracklets back, as :meth:`_compact_rows` does for
-        devices: keep column 0 and the live columns, in their order, in arrays of twice their
-        number (at least 16). A burst of tracklets (a crowd of phantoms, or many devices each
-        placed by a W-only localizer) otherwise kept the arrays at their largest for good."""
-        live = sorted(self._col.items(), key=lambda item: item[1])
-        keep = np.array([0] + [col for _, col in live], dtype=np.intp)
-        self._score, self._m, self._P = self._score[:, keep], self._m[:, keep], self._P[:, keep]
-        self._t, self._has = self._t[:, keep], self._has[:, keep]
-        self._col = {k: i + 1 for i, (k, _) in enumerate(live)}
-        self._free = []
-        self._alloc(self._has.shape[0], max(16, 2 * len(keep)))
-
-    def _tracklet_col(self, tracklet: int) -> int:
-        col = self._col.get(tracklet)
-        if col is None:
-            if self._free:
-                col = self._free.pop()
-            else:
-                col = len(self._col) + 1  # column 0 stays empty (no state, score 0)
-                if col >= self._has.shape[1]:
-                    self._alloc(self._has.shape[0], 2 * self._has.shape[1])
-            self._col[tracklet] = col
-        return col
+        self._shrink_rows()
 
     # -- chains ----------------------------------------------------------------------------------
     def on_tracklets(self, events: TrackletEvents) -> None:
@@ -244,8 +156,7 @@ class TemporalIdentity:
             self._died.pop(k, None)
         if cut:
             self.forget_ids(cut)
-            if self._has.shape[1] > 16 and 4 * (len(self._col) + 1) < self._has.shape[1]:
-                self._compact_cols()
+            self._shrink_cols()
 
     def _start(self, started: Sequence[Tracklet]) -> None:
         """Every device's state on the new tracklets: the best of each one's candidates.
@@ -291,15 +202,6 @@ class TemporalIdentity:
         self._m[R, N], self._P[R, N] = self._m[R, src], self._P[R, src]
         self._t[R, N] = np.where(src > 0, self._t[R, src], self._last_t[:D, None])
         self._has[:D, new] = True
-
-    def forget_ids(self, ids: Sequence[int]) -> None:
-        """Drop every device's state on the tracklets ``ids``."""
-        for k in ids:
-            col = self._col.pop(k, None)
-            if col is not None:
-                self._has[:, col] = False
-                self._score[:, col] = 0.0
-                self._free.append(col)
 
     # -- evidence -------------------------------------------------------------------------------
     def observe(
