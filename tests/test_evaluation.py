@@ -97,6 +97,25 @@ def test_assignment_accuracy() -> None:
     assert (acc10, n10) == (pytest.approx(2 / 4), 4)
 
 
+def test_share_within() -> None:
+    from rgbw_service.evaluation.identity import share_within
+
+    inf = float("inf")
+    anchors = [
+        AnchorAssignment(0, ("a", "b"), {"a": 1}, distance_m={"a": 0.4, "b": inf}),
+        AnchorAssignment(20_000, ("a", "b"), {"a": 2, "b": 2}, distance_m={"a": 0.9, "b": 1.5}),
+        # a's carrier out of view (no distance): not counted; "x" is carried by nobody
+        AnchorAssignment(30_000, ("a", "b", "x"), {}, distance_m={"b": 1.0}),
+    ]
+    carrier = {"a": 1, "b": 2}
+    assert share_within(anchors, carrier) == (pytest.approx(3 / 5), 5)
+    assert share_within(anchors, carrier, radius_m=2.0) == (pytest.approx(4 / 5), 5)
+    late = share_within(anchors, carrier, first_heard={"a": 0, "b": 0}, after_ms=10_000)
+    assert late == (pytest.approx(2 / 3), 3)
+    nan, none = share_within(anchors[:1], carrier, first_heard={"a": 0, "b": 0}, after_ms=10_000)
+    assert none == 0 and nan != nan
+
+
 def test_bundles_use_a_causal_window() -> None:
     mask = np.zeros((2, 2), dtype=bool)
     msgs = [

@@ -121,6 +121,23 @@ def test_table3_with_phones_outside_the_area(
     assert "6 phones outside the area; their anchors put on a person" in capsys.readouterr().out
 
 
+def test_table3_says_how_near_the_answers_are(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Each row gives, per method and for the W-only positions, the share of the pairs after
+    10 s whose answer lies within 1 m of the carrier; with noisy truth temporal's is high."""
+    from rgbw_service.experiments.table3_text import print_table3
+
+    out = _table3(tmp_path, "16")
+    r = out["rows"][0]
+    for m in ("greedy", "hungarian", "temporal"):
+        # a right answer is a track matched to the carrier within 1 m: "within" is at least it
+        assert r[f"{m}_accuracy_after_10s"] <= r[f"{m}_within_1m_after_10s"] <= 1.0
+    assert 0.0 <= r["w_only_within_1m_after_10s"] < r["temporal_within_1m_after_10s"]
+    print_table3(out)
+    assert "device within 1 m of its carrier after 10 s" in capsys.readouterr().out
+
+
 def test_uncarried_on_person_counts_only_the_phones_nobody_carries() -> None:
     from rgbw_service.evaluation.identity import AnchorAssignment, uncarried_on_person
 

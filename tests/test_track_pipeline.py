@@ -81,6 +81,8 @@ def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixt
         "anchors",
         "accuracy",
         "accuracy_after_10s",
+        "within_1m_after_10s",
+        "w_only_within_1m_after_10s",
         "carrier_tracked",
         "accuracy_when_tracked",
         "mean_confidence_after_10s",
@@ -93,6 +95,10 @@ def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixt
     assert out["method"] == "hungarian"
     # the anchor methods report confidence 1 for every answer
     assert out["mean_confidence_after_10s"] in (1.0, None)
+    # a right answer is a track within 1 m of the carrier, so "within" is never below it
+    acc, near = out["accuracy_after_10s"], out["within_1m_after_10s"]
+    assert acc is None or (near is not None and acc <= near <= 1.0)
+    assert out["w_only_within_1m_after_10s"] is None or 0 <= out["w_only_within_1m_after_10s"] <= 1
 
 
 def test_eval_identity_rejects_unknown_method(scene: tuple[Path, Path]) -> None:

@@ -21,12 +21,15 @@ import numpy as np
 class AnchorAssignment:
     """One anchor point: ``t`` (UNIX ms), the devices heard, and a method's assignment
     device → person id (a device may be missing from ``assigned`` or map to None), with the
-    confidence the method gave each answer (``confidence``, when it reports one)."""
+    confidence the method gave each answer (``confidence``, when it reports one) and, for the
+    devices whose carrier is in view, how far the answer's position is from the carrier
+    (``distance_m``, metres; inf for a device left unassigned)."""
 
     t: int
     devices: tuple[str, ...]
     assigned: Mapping[str, int | None]
     confidence: Mapping[str, float] = field(default_factory=dict)
+    distance_m: Mapping[str, float] = field(default_factory=dict)
 
 
 def assignment_accuracy(
@@ -50,6 +53,28 @@ def assignment_accuracy(
         total += 1
         good += int(a.assigned.get(dev) == carrier[dev])
     return (good / total if total else float("nan")), total
+
+
+def share_within(
+    anchors: Iterable[AnchorAssignment],
+    carrier: Mapping[str, int],
+    *,
+    radius_m: float = 1.0,
+    first_heard: Mapping[str, int] | None = None,
+    after_ms: int = 0,
+) -> tuple[float, int]:
+    """Share of the scored (device, anchor) pairs with a ``distance_m`` (the carrier in view)
+    whose answer lies within ``radius_m`` of the carrier, and the number of such pairs: where
+    an LBS consumer would place the phone, right person or not (a neighbour's track may be
+    near). An unassigned device is never within."""
+    near = total = 0
+    for a, dev in scored_pairs(anchors, carrier, first_heard=first_heard, after_ms=after_ms):
+        d = a.distance_m.get(dev)
+        if d is None:
+            continue
+        total += 1
+        near += int(d <= radius_m)
+    return (near / total if total else float("nan")), total
 
 
 def uncarried_on_person(

@@ -52,3 +52,15 @@ def print_table3(out: dict[str, Any]) -> None:
                 else ""
             )
         )
+    print(
+        "device within 1 m of its carrier after 10 s, the carrier in view (greedy / hungarian "
+        "/ temporal; the device's W-only position, no camera):"
+    )
+    for r in out["rows"]:
+        share = " / ".join(
+            f"{100 * r[f'{m}_within_1m_after_10s']:.1f}%"
+            for m in ("greedy", "hungarian", "temporal")
+        )
+        print(
+            f"  {r['people']} people: {share}; W-only {100 * r['w_only_within_1m_after_10s']:.1f}%"
+        )

@@ -30,7 +30,6 @@ import json
 import math
 import sys
 import tempfile
-from collections.abc import Sequence
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ from typing import Any
 from rgbw_service.cli import plugins
 from rgbw_service.errors import InputError
 from rgbw_service.experiments.args import check_distinct, check_plot, check_sim, json_safe
+from rgbw_service.experiments.table3_pool import add_within, pool_curve, within_row
 from rgbw_service.experiments.table3_text import print_table3
 from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.track.evaluate import (
@@ -173,6 +173,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     curves: dict[str, dict[int, list[list[float]]]] = {m: {} for m in METHODS}
     for n in args.people:
         agg: dict[str, list[float]] = {}
+        near: dict[str, list[float]] = {}  # within 1 m of the carrier: name → [Σ within, Σ]
         runs: list[float] = []
         per_seed = []
         scenes: list[list[TruthFrame]] = []
@@ -212,7 +213,8 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                     )
                     agg.setdefault(f"{m}.phantom.anchors", []).append(s["uncarried_anchors"])
                 agg.setdefault(f"{m}.anchors", []).append(s["anchors"])
-                _pool(curves.setdefault(m, {}), n, accuracy_curve(run.anchors[m], run))
+                pool_curve(curves.setdefault(m, {}), n, accuracy_curve(run.anchors[m], run))
+            add_within(near, run)
             if args.perfect_association:
                 pa = perfect_association(
                     Recording(rec_dir),
@@ -222,7 +224,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                     cache_dir=workdir / "detections",
                 )
                 res["perfect_association"] = pa
-                _pool(curves.setdefault(PERFECT, {}), n, pa["curve"])
+                pool_curve(curves.setdefault(PERFECT, {}), n, pa["curve"])
                 agg.setdefault("pa.acc10", []).append(pa["accuracy_after_10s"] * pa["anchors"])
                 agg.setdefault("pa.anchors", []).append(pa["anchors"])
             res["mot"] = mot_scores((tf, r["temporal"]) for tf, r in run.frames)
@@ -241,6 +243,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             row[f"{m}_uncarried_on_person"] = (
                 sum(agg.get(f"{m}.phantom", [])) / n_u if n_u else math.nan
             )
+        row.update(within_row(near))
         row["crowd"] = dataclasses.asdict(crowd_stats(scenes))
         row["mota"] = sum(agg["mota"]) / len(agg["mota"])
         row["idf1"] = sum(agg["idf1"]) / len(agg["idf1"])
@@ -270,18 +273,6 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         "curve_edges_s": [e if math.isfinite(e) else None for e in CURVE_EDGES_S],
         "curve": curve_out,
     }
-
-
-def _pool(
-    by_n: dict[int, list[list[float]]], n: int, curve: Sequence[tuple[float, float, float, int]]
-) -> None:
-    """Add one run's accuracy curve (:func:`accuracy_curve`'s rows) to the pooled sums of
-    ``n`` people: per bin [Σ accuracy × pairs, Σ pairs]."""
-    acc = by_n.setdefault(n, [[0.0, 0.0] for _ in curve])
-    for i, (_, _, a, cnt) in enumerate(curve):
-        if cnt:
-            acc[i][0] += a * cnt
-            acc[i][1] += cnt
 
 
 def _plot(out: dict[str, Any], path: Path) -> None:

@@ -136,6 +136,8 @@ class FrameResult:
     fresh : devices with a new RSS sample at this frame (the anchor's devices)
     assigned : method → device → assignment
     records : method → the per-person records
+    w_positions : device → its W-only position at this frame (the centre of mass of its
+        rings, metres; devices with fewer than two clean rings have none)
     """
 
     t: int
@@ -143,6 +145,7 @@ class FrameResult:
     fresh: tuple[str, ...]
     assigned: Mapping[str, Mapping[str, DeviceAssignment]]
     records: Mapping[str, list[PersonRecord]]
+    w_positions: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
 class IdentityPipeline:
@@ -223,7 +226,8 @@ class IdentityPipeline:
         for m in self.methods:
             self.relinker[m].step(tracks, assigned[m], t=frame.t)
             records[m] = person_records(tracks, assigned[m], self.relinker[m])
-        return FrameResult(frame.t, tuple(tracks), fresh, assigned, records)
+        w_xy = {o.device: o.position for o in obs if o.position is not None}
+        return FrameResult(frame.t, tuple(tracks), fresh, assigned, records, w_xy)
 
 
 # -- offline evaluation ---------------------------------------------------------------------------
@@ -256,6 +260,8 @@ class IdentityRun:
     tracked : per frame, the truth people that some confirmed track is matched to (a device
         whose carrier is not among them cannot be assigned correctly at that frame)
     owners : per frame, (UNIX ms, truth person id → the track matched to them)
+    w_only : per frame, the devices' W-only positions scored as an answer (``distance_m``
+        from the carrier; ``assigned`` empty): the baseline of ``share_within``
     """
 
     anchors: dict[str, list[AnchorAssignment]] = field(default_factory=dict)
@@ -264,6 +270,7 @@ class IdentityRun:
     frames: list[tuple[TruthFrame, Mapping[str, list[PersonRecord]]]] = field(default_factory=list)
     tracked: list[frozenset[int]] = field(default_factory=list)
     owners: list[tuple[int, dict[int, int]]] = field(default_factory=list)
+    w_only: list[AnchorAssignment] = field(default_factory=list)
     ms_per_frame: float = 0.0
 
 
@@ -297,6 +304,8 @@ def run_identity(
         owner = match_tracks(res.tracks, tf)
         run.tracked.append(frozenset(owner.values()))
         run.owners.append((fb.t, {p: k for k, p in owner.items()}))
+        where = _carriers_in_view(res.fresh, tf)
+        xy = {s.track: s.xy for s in res.tracks}
         for m in pipeline.methods:
             a = res.assigned[m]
             run.anchors[m].append(
@@ -308,13 +317,37 @@ def run_identity(
                         for dev, x in a.items()
                     },
                     confidence={dev: x.confidence for dev, x in a.items()},
+                    distance_m=_distances(
+                        where, {d: xy.get(x.track) for d, x in a.items() if x.track is not None}
+                    ),
                 )
             )
+        w_xy = {d: np.asarray(p, dtype=float) for d, p in res.w_positions.items()}
+        run.w_only.append(AnchorAssignment(fb.t, res.fresh, {}, {}, _distances(where, w_xy)))
         if keep_frames:
             run.frames.append((tf, res.records))
         n += 1
     run.ms_per_frame = 1000.0 * spent / max(n, 1)
     return run
+
+
+def _carriers_in_view(devices: Sequence[str], truth: TruthFrame) -> dict[str, np.ndarray]:
+    """Device → its carrier's true position at this frame, for the ``devices`` whose carrier
+    is in the truth (inside the ground area)."""
+    keep = set(devices)
+    return {d: xy for d, xy in zip(truth.device, truth.xy, strict=True) if d in keep}
+
+
+def _distances(
+    carriers: Mapping[str, np.ndarray], answers: Mapping[str, np.ndarray | None]
+) -> dict[str, float]:
+    """Device → metres from its answer to its carrier (inf: no answer), for the devices whose
+    carrier is in view."""
+    out = {}
+    for d, xy in carriers.items():
+        a = answers.get(d)
+        out[d] = float("inf") if a is None else float(np.hypot(*(np.asarray(a) - xy)))
+    return out
 
 
 def recording_frames(recording: Recording) -> Iterator[tuple[FrameBundle, TruthFrame]]:

@@ -16,6 +16,7 @@ from rgbw_service.evaluation.identity import (
     AnchorAssignment,
     assignment_accuracy,
     confidence_calibration,
+    share_within,
     uncarried_on_person,
 )
 from rgbw_service.track.pipeline import IdentityRun
@@ -55,12 +56,18 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
         anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
     )
     phantom, uncarried = uncarried_on_person(anchors, run.carrier)
+    near10, _ = share_within(anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS)
+    w_near10, _ = share_within(
+        run.w_only, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
+    )
     return {
         "method": method,
         "devices": len(run.first_heard),
         "anchors": pairs,
         "accuracy": acc,
         "accuracy_after_10s": acc10,
+        "within_1m_after_10s": near10,
+        "w_only_within_1m_after_10s": w_near10,
         **tracked_summary(run, method),
         "mean_confidence_after_10s": conf10,
         "calibration_error_after_10s": ece10,
