@@ -152,3 +152,51 @@ def test_per_device_needs_the_device_images(small: Dictionary) -> None:
         cascade(small, make_observation(small, F, W, ants), rings="device")
     with pytest.raises(InputError, match="one ring image per"):
         make_observation(small, F, W, ants, device_images=[W])
+
+
+def test_detected_mass_keeps_the_clusters_a_detection_takes() -> None:
+    from rgbw_service.localize.detect import detected_mass
+
+    xy = np.array([[0.0, 0.0], [0.2, 0.0], [3.0, 0.0], [3.1, 0.0], [6.0, 0.0]])
+    x = np.array([0.4, 0.3, 0.2, 0.2, 0.0])  # 0.7 at the left (kept), 0.4 at the right (not)
+    kept = detected_mass(xy, x, threshold=0.5, radius=0.4)
+    np.testing.assert_array_equal(kept, [0.4, 0.3, 0.0, 0.0, 0.0])
+    det = extract_detections(xy, x, threshold=0.5, radius=0.4)
+    np.testing.assert_allclose(det, [[(0.4 * 0.0 + 0.3 * 0.2) / 0.7, 0.0]])
+    assert not detected_mass(xy, x, threshold=0.8, radius=0.4).any()
+
+
+def test_step_2_on_detected_mass_finds_the_same_people_when_step_1_places_units(
+    small: Dictionary,
+) -> None:
+    F, W, ants = _scene(small, 2)
+    obs = make_observation(small, F, W, ants)
+    a = extract_detections(small.foreground.xy, cascade(small, obs, noise=0.01).occupancy)
+    b = cascade(small, obs, noise=0.01, subtract="detected")
+    assert b.x_rgbw.sum() > 1.5  # the two units are kept (only stray mass is dropped)
+    d = extract_detections(small.foreground.xy, b.occupancy)
+    assert len(d) == len(a) == len(PEOPLE)
+    assert np.hypot(*(d[:, None] - a[None]).transpose(2, 0, 1)).min(axis=1).max() < 0.15
+
+
+def test_step_2_on_detected_mass_leaves_spread_units_to_the_camera(small: Dictionary) -> None:
+    """One person, and the rings of a device 3.5 m away: step 1 spreads its unit over points
+    whose rectangles partly cover the person. With ``subtract="detected"`` none of that mass
+    is subtracted, and step 3 explains the person with a whole unit of its own."""
+    fg, rt = small.foreground, small.rings
+    assert rt is not None
+    at = [int(np.argmin(np.hypot(*(fg.xy - p).T))) for p in PEOPLE]
+    F = fg.paint(np.ones(1), np.array([at[0]])) > 0
+    W = rt.images(at[2]).sum(axis=0).reshape(rt.grid.shape)  # no one stands there
+    obs = make_observation(small, F, W, [rt.antenna_ids])
+    near = np.hypot(*(fg.xy - fg.xy[at[0]]).T) <= 0.4
+    spread = cascade(small, obs, noise=0.05)
+    x1 = spread.x_rgbw.sum(axis=0)
+    assert (x1 > 1e-6).sum() >= 5 and x1.max() < 0.5  # no cluster a detection would take
+    kept = cascade(small, obs, noise=0.05, subtract="detected")
+    assert not kept.x_rgbw.any()
+    assert kept.x_rgb[near].sum() > spread.x_rgb[near].sum() + 0.1
+    det = extract_detections(fg.xy, kept.occupancy)
+    assert len(det) == 1 and np.hypot(*(det[0] - PEOPLE[0])) < 0.5
+    with pytest.raises(InputError, match="subtract"):
+        cascade(small, obs, subtract="some")  # type: ignore[arg-type]

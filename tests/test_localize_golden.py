@@ -23,7 +23,9 @@ FLOORS = {
     # 56/150, 57 (R 0.373, P 0.982) for asp. (cascade-device: 74/150, 94, R 0.493, P 0.787,
     # not guarded here.) o-lasso 67/150, 68 (R 0.447, P 0.985). rgbw-complete (RGB first,
     # then the remaining devices at their W-only positions): 122/150, 141 (R 0.813, P 0.865).
+    # cascade-detected (step 2 on the detected step-1 mass): 89/150, 106 (R 0.593, P 0.840).
     "cascade": (0.54, 0.80),
+    "cascade-detected": (0.55, 0.80),
     "asp": (0.34, 0.95),
     "o-lasso": (0.42, 0.95),
     "rgbw-complete": (0.77, 0.82),

@@ -48,8 +48,8 @@ from rgbw_service.recording.reader import Recording
 
 CHANCE = "chance"
 """The diagnostic row of Table 1 (module text): not a method, it is given the true count."""
-TABLE1_METHODS = (*PAPER_TABLE1, "cascade-device", "rgbw-complete")
-"""The paper's Table 1 rows, then our two RGB-W methods beyond it (no paper figure)."""
+TABLE1_METHODS = (*PAPER_TABLE1, "cascade-device", "cascade-detected", "rgbw-complete")
+"""The paper's Table 1 rows, then our RGB-W methods beyond it (no paper figure)."""
 FIG7_METHODS = (
     "o-lasso",
     "scoop",
@@ -247,12 +247,12 @@ def run_table1(args: argparse.Namespace) -> int:
         return 0
     print(f"Table 1 — {args.people} people, seeds {args.seeds}, {args.seconds:g} s")
     print(
-        f"{'family':10s} {'method':15s} {'R 1 m':>7s} {'P 1 m':>7s}   "
+        f"{'family':10s} {'method':16s} {'R 1 m':>7s} {'P 1 m':>7s}   "
         f"{'paper R':>7s} {'paper P':>7s}   {'R 0.5 m':>7s} {'P 0.5 m':>7s}"
     )
     for r in rows:
         print(
-            f"{r['family']:10s} {r['method']:15s} {r['recall']:6.1f}% {r['precision']:6.1f}%   "
+            f"{r['family']:10s} {r['method']:16s} {r['recall']:6.1f}% {r['precision']:6.1f}%   "
             f"{_pct(r['paper_recall'])} {_pct(r['paper_precision'])}   "
             f"{r['recall_0.5m']:6.1f}% {r['precision_0.5m']:6.1f}%"
         )

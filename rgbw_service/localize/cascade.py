@@ -23,6 +23,16 @@ one atom per (point, device) whose ring part sits in that device's block only
 (:mod:`.dictionary`, ``docs/localization.md``). Its fast path starts the homotopy from a
 working set of each device's best-correlated atoms and adds KKT violators (exact).
 
+Step 2 on detected mass only (``subtract="detected"``, beyond the paper; method
+``cascade-detected``). Step 1's ‖x‖₁ = N puts no sparsity pressure on x_RGBW: a device whose
+rings cross several people, or one person seen only in part, gets its unit spread over many
+points, none of which the detection step keeps, yet that spread mass still explains the
+person's foreground in step 2, so step 3 places nobody there. On a lone walker (calibration walk
+of seed 50501) the cascade misses 21 % of the frames, with 0.24 of the unit within 0.4 m of the
+person on a miss against 0.45 on a hit. With ``"detected"`` step 2 subtracts only the clusters
+the detection step emits; the rest of x_RGBW is dropped, and the foreground it claimed goes to
+step 3.
+
 ``cascade`` is the pure function; :class:`CascadeLocalizer` the thin estimator around it.
 Both steps go through :mod:`.solvers`: ``solver="fast"`` (homotopy with screening) or
 ``"reference"`` (exact OSQP QPs).
@@ -39,6 +49,7 @@ from sklearn.base import BaseEstimator
 
 from rgbw_service.errors import InputError
 from rgbw_service.localize.checks import check_min_support, check_noise
+from rgbw_service.localize.detect import detected_mass
 from rgbw_service.localize.dictionary import FOREGROUND_ONLY, Dictionary
 from rgbw_service.localize.observation import Observation
 from rgbw_service.localize.solvers.homotopy import ToleranceWarning, positive_homotopy
@@ -47,6 +58,7 @@ from rgbw_service.localize.solvers.reference import reference_bpdn, reference_la
 
 Solver = Literal["fast", "reference"]
 RingMode = Literal["device", "summed"]
+Subtract = Literal["all", "detected"]
 
 
 @dataclass(frozen=True)
@@ -143,6 +155,9 @@ def cascade(
     rings: RingMode = "summed",
     device_prior: float = 0.0,
     working: int = 60,
+    subtract: Subtract = "all",
+    threshold: float = 0.5,
+    radius: float = 0.4,
 ) -> CascadeResult:
     """Algorithm 1 on one frame.
 
@@ -163,6 +178,11 @@ def cascade(
         localized prior from the device's own rings; 0: every point)
     working : with per-device blocks, the fast path starts from the ``working`` atoms of each
         device with the largest ``(Aᵀb)`` and adds KKT violators (exact; 0: screening instead)
+    subtract : what step 2 takes from b: ``"all"`` of x_RGBW (the paper), or ``"detected"``,
+        only the step-1 mass that the detection step would emit (clusters of at least
+        ``threshold`` within ``radius``, :func:`.detect.detected_mass`; module text); the
+        rest of x_RGBW is dropped and its foreground left to step 3 (beyond the paper)
+    threshold, radius : the detection step's, for ``subtract="detected"``
 
     Returns
     -------
@@ -170,6 +190,8 @@ def cascade(
     """
     check_noise(noise)
     check_min_support(min_support)
+    if subtract not in ("all", "detected"):
+        raise InputError(f"subtract: expected 'all' or 'detected', got {subtract!r}")
     F = obs.F.astype(np.float64)
     full_m = dictionary.n_points
     keep = dictionary.supported(F, min_support) if min_support > 0 else np.arange(full_m)
@@ -208,6 +230,11 @@ def cascade(
         lam1 = s1.lam
     # Step 2: b ← b − A x_RGBW (its foreground part: the ring part is not used by step 3)
     per_point = x1.sum(axis=0)
+    if subtract == "detected":
+        per_point = detected_mass(
+            dictionary.foreground.xy, per_point, threshold=threshold, radius=radius
+        )
+        x1 = np.where(per_point > 0, x1, 0.0)  # each point's mass is kept whole or dropped
     on = np.flatnonzero(per_point > 0)
     F_res = F - dictionary.paint(per_point[on], on) if on.size else F
     # Step 3: x_RGB = argmin ‖x‖₁ s.t. ‖b − Ax‖₂ ≤ ε over the foreground-only atoms

@@ -25,6 +25,38 @@ import numpy as np
 from rgbw_service.errors import InputError
 
 
+def _clusters(
+    pts: np.ndarray, x: np.ndarray, *, threshold: float, radius: float, support_tol: float
+) -> list[np.ndarray]:
+    """The greedy suppression of the module text: indices into ``x`` of each cluster it
+    emits, by decreasing mass (after checking the arguments)."""
+    if pts.ndim != 2 or pts.shape != (x.size, 2):
+        raise InputError(f"points, occupancy: shapes {pts.shape} and {x.shape} do not match")
+    if not (radius > 0 and threshold >= 0):
+        raise InputError(
+            f"radius, threshold: expected radius > 0 and threshold ≥ 0, got {radius}, {threshold}"
+        )
+    if not np.all(np.isfinite(x)):
+        raise InputError("occupancy: expected finite values (x ≥ 0), got NaN or infinite")
+    on = np.flatnonzero(x > support_tol)
+    if on.size == 0:
+        return []
+    P, w = pts[on], x[on]
+    near = np.hypot(P[:, None, 0] - P[None, :, 0], P[:, None, 1] - P[None, :, 1]) <= radius
+    alive = np.ones(on.size, dtype=bool)
+    out: list[np.ndarray] = []
+    while alive.any():
+        mass = (near & alive[None, :]) @ w
+        mass[~alive] = -1.0
+        i = int(np.argmax(mass))
+        if mass[i] < threshold:
+            break
+        grp = near[i] & alive
+        out.append(on[grp])
+        alive &= ~grp
+    return out
+
+
 def extract_detections(
     points: np.ndarray,
     occupancy: np.ndarray,
@@ -49,28 +81,24 @@ def extract_detections(
     """
     pts = np.asarray(points, dtype=float)
     x = np.asarray(occupancy, dtype=float).ravel()
-    if pts.ndim != 2 or pts.shape != (x.size, 2):
-        raise InputError(f"points, occupancy: shapes {pts.shape} and {x.shape} do not match")
-    if not (radius > 0 and threshold >= 0):
-        raise InputError(
-            f"radius, threshold: expected radius > 0 and threshold ≥ 0, got {radius}, {threshold}"
-        )
-    if not np.all(np.isfinite(x)):
-        raise InputError("occupancy: expected finite values (x ≥ 0), got NaN or infinite")
-    on = np.flatnonzero(x > support_tol)
-    if on.size == 0:
-        return np.zeros((0, 2))
-    P, w = pts[on], x[on]
-    near = np.hypot(P[:, None, 0] - P[None, :, 0], P[:, None, 1] - P[None, :, 1]) <= radius
-    alive = np.ones(on.size, dtype=bool)
-    out: list[np.ndarray] = []
-    while alive.any():
-        mass = (near & alive[None, :]) @ w
-        mass[~alive] = -1.0
-        i = int(np.argmax(mass))
-        if mass[i] < threshold:
-            break
-        grp = near[i] & alive
-        out.append((w[grp] @ P[grp]) / w[grp].sum())
-        alive &= ~grp
+    groups = _clusters(pts, x, threshold=threshold, radius=radius, support_tol=support_tol)
+    out = [(x[g] @ pts[g]) / x[g].sum() for g in groups]
     return np.asarray(out).reshape(-1, 2)
+
+
+def detected_mass(
+    points: np.ndarray,
+    occupancy: np.ndarray,
+    *,
+    threshold: float = 0.5,
+    radius: float = 0.4,
+    support_tol: float = 1e-6,
+) -> np.ndarray:
+    """The part of ``occupancy`` that :func:`extract_detections` turns into detections (the
+    coefficients of the clusters it emits; 0 elsewhere): ndarray of shape (m,)."""
+    pts = np.asarray(points, dtype=float)
+    x = np.asarray(occupancy, dtype=float).ravel()
+    out = np.zeros_like(x)
+    for g in _clusters(pts, x, threshold=threshold, radius=radius, support_tol=support_tol):
+        out[g] = x[g]
+    return out

@@ -74,6 +74,19 @@ def _cascade(d: Dictionary, o: Observation, p: Params) -> np.ndarray:
     return cascade(d, o, noise=p.noise, min_support=p.min_support, rings="summed").occupancy
 
 
+def _cascade_detected(d: Dictionary, o: Observation, p: Params) -> np.ndarray:
+    return cascade(
+        d,
+        o,
+        noise=p.noise,
+        min_support=p.min_support,
+        rings="summed",
+        subtract="detected",
+        threshold=p.threshold,
+        radius=p.radius,
+    ).occupancy
+
+
 def _cascade_device(d: Dictionary, o: Observation, p: Params) -> np.ndarray:
     return cascade(d, o, noise=p.noise, min_support=p.min_support, rings="device").occupancy
 
@@ -102,6 +115,7 @@ METHODS: Mapping[str, tuple[bool, Callable[[Dictionary, Observation, Params], np
     "rgbw-asp": (True, lambda d, o, p: rgbw_asp(d, o, noise=p.noise, min_support=p.min_support)),
     "cascade": (True, _cascade),
     "cascade-device": (True, _cascade_device),
+    "cascade-detected": (True, _cascade_detected),
     "rgbw-complete": (True, lambda d, o, p: _complete(d, o, p).occupancy),
 }
 """name → (uses W, solver)."""

@@ -50,6 +50,13 @@ _ENTRIES = (
         "RGB-W",
     ),
     (
+        "cascade-detected",
+        "RGB-W (ours): Algorithm 1 whose step 2 subtracts only the step-1 units that make "
+        "detections",
+        True,
+        "RGB-W",
+    ),
+    (
         "rgbw-complete",
         "RGB-W (ours): o-lasso first, then one unit per device the camera does not resolve",
         True,
