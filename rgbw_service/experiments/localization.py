@@ -298,12 +298,12 @@ def run_table2(args: argparse.Namespace) -> int:
         return 0
     print(f"Table 2 — {args.people} people, seeds {args.seeds} (paper: its cascade)")
     print(
-        f"{'W-enabled':>9s} {'method':15s} {'recall':>7s} {'prec.':>7s}   "
+        f"{'W-enabled':>9s} {'method':16s} {'recall':>7s} {'prec.':>7s}   "
         f"{'paper R':>7s} {'paper P':>7s}"
     )
     for r in rows:
         print(
-            f"{r['w_fraction']:9.0%} {r['method']:15s} {r['recall']:6.1f}% "
+            f"{r['w_fraction']:9.0%} {r['method']:16s} {r['recall']:6.1f}% "
             f"{r['precision']:6.1f}%   {_pct(r['paper_recall'])} {_pct(r['paper_precision'])}"
         )
     return 0
