@@ -367,7 +367,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(dumps(res))
         return 0
-    print_report(args, res, extra)
+    print_report(args, res)
     return 0
 
 

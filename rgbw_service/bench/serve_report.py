@@ -8,9 +8,10 @@ from typing import Any
 from rgbw_service.bench.machine import load_line, machine_line
 
 
-def print_report(args: argparse.Namespace, res: dict[str, Any], extra: int) -> None:
-    """Print the results of one run; ``extra``: the devices with random RSS."""
+def print_report(args: argparse.Namespace, res: dict[str, Any]) -> None:
+    """Print the results of one run."""
     bare, served = res["bare_ms"], res["served_ms"]
+    extra = res["settings"]["random_rss_devices"]
     print(machine_line())
     print(
         f"{args.people} people, {args.devices} devices ({args.outsiders} outside the area, "

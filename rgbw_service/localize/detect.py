@@ -26,10 +26,18 @@ from rgbw_service.errors import InputError
 
 
 def _clusters(
-    pts: np.ndarray, x: np.ndarray, *, threshold: float, radius: float, support_tol: float
-) -> list[np.ndarray]:
-    """The greedy suppression of the module text: indices into ``x`` of each cluster it
-    emits, by decreasing mass (after checking the arguments)."""
+    points: np.ndarray,
+    occupancy: np.ndarray,
+    *,
+    threshold: float,
+    radius: float,
+    support_tol: float,
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """The greedy suppression of the module text, after checking the arguments: the points
+    and occupancy as float arrays, and the indices into them of each cluster it emits, by
+    decreasing mass."""
+    pts = np.asarray(points, dtype=float)
+    x = np.asarray(occupancy, dtype=float).ravel()
     if pts.ndim != 2 or pts.shape != (x.size, 2):
         raise InputError(f"points, occupancy: shapes {pts.shape} and {x.shape} do not match")
     if not (radius > 0 and threshold >= 0):
@@ -40,7 +48,7 @@ def _clusters(
         raise InputError("occupancy: expected finite values (x ≥ 0), got NaN or infinite")
     on = np.flatnonzero(x > support_tol)
     if on.size == 0:
-        return []
+        return pts, x, []
     P, w = pts[on], x[on]
     near = np.hypot(P[:, None, 0] - P[None, :, 0], P[:, None, 1] - P[None, :, 1]) <= radius
     alive = np.ones(on.size, dtype=bool)
@@ -54,7 +62,7 @@ def _clusters(
         grp = near[i] & alive
         out.append(on[grp])
         alive &= ~grp
-    return out
+    return pts, x, out
 
 
 def extract_detections(
@@ -79,9 +87,9 @@ def extract_detections(
     -------
     ndarray of shape (k, 2): detections, metres, by decreasing mass
     """
-    pts = np.asarray(points, dtype=float)
-    x = np.asarray(occupancy, dtype=float).ravel()
-    groups = _clusters(pts, x, threshold=threshold, radius=radius, support_tol=support_tol)
+    pts, x, groups = _clusters(
+        points, occupancy, threshold=threshold, radius=radius, support_tol=support_tol
+    )
     out = [(x[g] @ pts[g]) / x[g].sum() for g in groups]
     return np.asarray(out).reshape(-1, 2)
 
@@ -96,9 +104,10 @@ def detected_mass(
 ) -> np.ndarray:
     """The part of ``occupancy`` that :func:`extract_detections` turns into detections (the
     coefficients of the clusters it emits; 0 elsewhere): ndarray of shape (m,)."""
-    pts = np.asarray(points, dtype=float)
-    x = np.asarray(occupancy, dtype=float).ravel()
+    _, x, groups = _clusters(
+        points, occupancy, threshold=threshold, radius=radius, support_tol=support_tol
+    )
     out = np.zeros_like(x)
-    for g in _clusters(pts, x, threshold=threshold, radius=radius, support_tol=support_tol):
+    for g in groups:
         out[g] = x[g]
     return out
