@@ -81,6 +81,7 @@ def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixt
         "anchors",
         "accuracy",
         "accuracy_after_10s",
+        "anchors_after_10s",
         "within_1m_after_10s",
         "w_only_within_1m_after_10s",
         "carrier_tracked",
@@ -92,6 +93,7 @@ def test_eval_identity_json(scene: tuple[Path, Path], capsys: pytest.CaptureFixt
         "left_out",
     }
     assert out["left_out"] == {}  # the readings the recording's scan left out, by reason
+    assert 0 <= out["anchors_after_10s"] <= out["anchors"]
     assert out["method"] == "hungarian"
     # the anchor methods report confidence 1 for every answer
     assert out["mean_confidence_after_10s"] in (1.0, None)

@@ -1,10 +1,16 @@
 """Pooling of table3's per-seed results into one row per crowd size (sums over the seeds'
-pairs, so each pair weighs the same)."""
+pairs, so each pair weighs the same).
+
+Each share is pooled over the pairs it counts: ``accuracy`` and ``carrier_tracked`` over all
+(device, anchor) pairs, the after-10 s figures over the pairs at least 10 s after the device
+was first heard (``anchors_after_10s``). Until session 13 the after-10 s figures were weighted
+by all pairs, which over-weighted a seed whose devices were heard late."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 from rgbw_service.evaluation.identity import share_within
 from rgbw_service.track.pipeline import METHODS, IdentityRun
@@ -12,6 +18,36 @@ from rgbw_service.track.summaries import AFTER_MS
 
 W_ONLY = "w_only"
 """The devices' W-only positions, scored like a method's answers by ``within_1m``."""
+
+
+_ALL = ("accuracy", "carrier_tracked")
+_AFTER = ("accuracy_after_10s", "mean_confidence_after_10s", "calibration_error_after_10s")
+
+
+def add_summary(agg: dict[str, list[float]], method: str, summary: dict[str, Any]) -> None:
+    """Add one seed's ``identity_summary`` of ``method`` to the pooled sums ``agg``:
+    key → [Σ share × pairs, Σ pairs] (a share without pairs, NaN, adds nothing)."""
+    for keys, weight in ((_ALL, summary["anchors"]), (_AFTER, summary["anchors_after_10s"])):
+        for k in keys:
+            if weight and math.isfinite(summary[k]):
+                acc = agg.setdefault(f"{method}.{k}", [0.0, 0.0])
+                acc[0] += summary[k] * weight
+                acc[1] += weight
+    if summary["uncarried_anchors"]:
+        acc = agg.setdefault(f"{method}.uncarried_on_person", [0.0, 0.0])
+        acc[0] += summary["uncarried_on_person"] * summary["uncarried_anchors"]
+        acc[1] += summary["uncarried_anchors"]
+
+
+def method_row(agg: dict[str, list[float]], method: str) -> dict[str, float]:
+    """The row's ``{method}_{share}`` from the pooled sums (NaN without pairs)."""
+    out = {}
+    for k in ("accuracy", "accuracy_after_10s", "carrier_tracked", *_AFTER[1:]):
+        total, pairs = agg.get(f"{method}.{k}", (0.0, 0.0))
+        out[f"{method}_{k}"] = total / pairs if pairs else math.nan
+    total, pairs = agg.get(f"{method}.uncarried_on_person", (0.0, 0.0))
+    out[f"{method}_uncarried_on_person"] = total / pairs if pairs else math.nan
+    return out
 
 
 def pool_curve(

@@ -37,7 +37,13 @@ from typing import Any
 from rgbw_service.cli import plugins
 from rgbw_service.errors import InputError
 from rgbw_service.experiments.args import check_distinct, check_plot, check_sim, json_safe
-from rgbw_service.experiments.table3_pool import add_within, pool_curve, within_row
+from rgbw_service.experiments.table3_pool import (
+    add_summary,
+    add_within,
+    method_row,
+    pool_curve,
+    within_row,
+)
 from rgbw_service.experiments.table3_text import print_table3
 from rgbw_service.recording.reader import Recording, TruthFrame
 from rgbw_service.track.evaluate import (
@@ -173,6 +179,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     curves: dict[str, dict[int, list[list[float]]]] = {m: {} for m in METHODS}
     for n in args.people:
         agg: dict[str, list[float]] = {}
+        pooled: dict[str, list[float]] = {}  # method.share → [Σ share × pairs, Σ pairs]
         near: dict[str, list[float]] = {}  # within 1 m of the carrier: name → [Σ within, Σ]
         runs: list[float] = []
         per_seed = []
@@ -201,18 +208,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             for m in METHODS:
                 s = identity_summary(run, m)
                 res[m] = s
-                for k in ("accuracy", "accuracy_after_10s", "carrier_tracked"):
-                    agg.setdefault(f"{m}.{k}", []).append(s[k] * s["anchors"])
-                for k in ("mean_confidence_after_10s", "calibration_error_after_10s"):
-                    if math.isfinite(s[k]):  # weighted like the pairs (a mean over seeds)
-                        agg.setdefault(f"{m}.{k}", []).append(s[k] * s["anchors"])
-                        agg.setdefault(f"{m}.{k}.anchors", []).append(s["anchors"])
-                if s["uncarried_anchors"]:
-                    agg.setdefault(f"{m}.phantom", []).append(
-                        s["uncarried_on_person"] * s["uncarried_anchors"]
-                    )
-                    agg.setdefault(f"{m}.phantom.anchors", []).append(s["uncarried_anchors"])
-                agg.setdefault(f"{m}.anchors", []).append(s["anchors"])
+                add_summary(pooled, m, s)
                 pool_curve(curves.setdefault(m, {}), n, accuracy_curve(run.anchors[m], run))
             add_within(near, run)
             if args.perfect_association:
@@ -225,24 +221,17 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
                 )
                 res["perfect_association"] = pa
                 pool_curve(curves.setdefault(PERFECT, {}), n, pa["curve"])
-                agg.setdefault("pa.acc10", []).append(pa["accuracy_after_10s"] * pa["anchors"])
-                agg.setdefault("pa.anchors", []).append(pa["anchors"])
+                agg.setdefault("pa.acc10", []).append(
+                    pa["accuracy_after_10s"] * pa["anchors_after_10s"]
+                )
+                agg.setdefault("pa.anchors", []).append(pa["anchors_after_10s"])
             res["mot"] = mot_scores((tf, r["temporal"]) for tf, r in run.frames)
             agg.setdefault("mota", []).append(res["mot"]["mota"])
             agg.setdefault("idf1", []).append(res["mot"]["idf1"])
             per_seed.append(res)
         row: dict[str, Any] = {"people": n, "seeds": per_seed}
         for m in METHODS:
-            pairs = sum(agg[f"{m}.anchors"])
-            for k in ("accuracy", "accuracy_after_10s", "carrier_tracked"):
-                row[f"{m}_{k}"] = sum(agg[f"{m}.{k}"]) / pairs if pairs else math.nan
-            for k in ("mean_confidence_after_10s", "calibration_error_after_10s"):
-                n_k = sum(agg.get(f"{m}.{k}.anchors", []))
-                row[f"{m}_{k}"] = sum(agg.get(f"{m}.{k}", [])) / n_k if n_k else math.nan
-            n_u = sum(agg.get(f"{m}.phantom.anchors", []))
-            row[f"{m}_uncarried_on_person"] = (
-                sum(agg.get(f"{m}.phantom", [])) / n_u if n_u else math.nan
-            )
+            row.update(method_row(pooled, m))
         row.update(within_row(near))
         row["crowd"] = dataclasses.asdict(crowd_stats(scenes))
         row["mota"] = sum(agg["mota"]) / len(agg["mota"])

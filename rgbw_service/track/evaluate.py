@@ -232,6 +232,12 @@ def perfect_association(
             )
         )
     acc, pairs = assignment_accuracy(anchors, carrier)
-    acc10, _ = assignment_accuracy(anchors, carrier, first_heard=first, after_ms=AFTER_MS)
+    acc10, pairs10 = assignment_accuracy(anchors, carrier, first_heard=first, after_ms=AFTER_MS)
     curve = accuracy_curve(anchors, IdentityRun(carrier=carrier, first_heard=first))
-    return {"accuracy": acc, "accuracy_after_10s": acc10, "anchors": pairs, "curve": curve}
+    return {
+        "accuracy": acc,
+        "accuracy_after_10s": acc10,
+        "anchors": pairs,
+        "anchors_after_10s": pairs10,
+        "curve": curve,
+    }

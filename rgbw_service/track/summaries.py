@@ -49,7 +49,7 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
     """What ``rgbw eval --task identity --json`` prints for one method."""
     anchors = run.anchors[method]
     acc, pairs = assignment_accuracy(anchors, run.carrier)
-    acc10, _ = assignment_accuracy(
+    acc10, pairs10 = assignment_accuracy(
         anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
     )
     conf10, ece10, _ = confidence_calibration(
@@ -66,6 +66,7 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
         "anchors": pairs,
         "accuracy": acc,
         "accuracy_after_10s": acc10,
+        "anchors_after_10s": pairs10,
         "within_1m_after_10s": near10,
         "w_only_within_1m_after_10s": w_near10,
         **tracked_summary(run, method),
