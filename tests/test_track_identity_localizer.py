@@ -213,7 +213,7 @@ def test_localizer_more_devices_than_detections() -> None:
     reason="known limitation: under localizer noise the tracks fragment every few seconds "
     "even in this sparse scene, the device is often unassigned or below the relinker's "
     "confidence when its person's new track is born, and the public id is not kept (kept in "
-    "3 of these 12 scenes; noisy truth: tests/test_track_identity.py)",
+    "2 of these 12 scenes; noisy truth: tests/test_track_identity.py)",
 )
 def test_localizer_leave_and_reenter_keeps_the_public_id() -> None:
     kept = 0

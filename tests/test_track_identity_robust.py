@@ -86,3 +86,23 @@ def test_position_evidence_matches_the_formula_per_device() -> None:
         got = [post[d][j] for j in range(4)] + [post[d][None]]
         np.testing.assert_allclose(got, want, rtol=1e-12)
     assert post["old"][None] == pytest.approx(0.1 / (0.9 + 0.1))  # 1.5 s stale: no evidence
+
+
+@pytest.mark.parametrize(("min_score", "second"), [(0.0, None), (-2.0, 1)])
+def test_min_score_decides_when_a_below_average_track_beats_no_answer(
+    min_score: float, second: int | None
+) -> None:
+    """Two devices near track 0, one free track 3 m away. Position evidence (β = 3, σ_w = 1 m):
+    d1 at track 0: M = (2.05, −11.4); d2 1.3 m from track 0 and 1.7 m from track 1:
+    M = (0.77, −1.03). Σ M of the answers: d2 on track 1, 2.05 − 1.03 = 1.02; d2 sharing track 0,
+    2.05 + 0.77 − c₂ (3) = −0.18; d2 unassigned, 2.05 + m₀. So m₀ = 0 leaves d2 without an
+    answer, and ``LOCALIZER_IDENTITY``'s m₀ = −2 puts it on the below-average track."""
+    p = TemporalParams(position_weight=3.0, position_sd=1.0, min_score=min_score)
+    tracks = [_track(0, (2.0, 2.0)), _track(1, (5.0, 2.0))]
+    model = TemporalIdentity(ANTENNAS, 5.66, p)
+    model.observe(0, [Observation("d1", (), (2.0, 2.0)), Observation("d2", (), (3.3, 2.0))], tracks)
+    M = model.scores(["d1", "d2"], tracks) + model._position_evidence(0, ["d1", "d2"], tracks)
+    np.testing.assert_allclose(M, [[2.047, -11.45], [0.767, -1.033]], atol=0.01)
+    a = model.assign(0, tracks)
+    assert a["d1"].track == 0
+    assert a["d2"].track == second

@@ -99,14 +99,18 @@ CLEAN_IDENTITY = TemporalParams(confidence_temperature=0.125)
 sharpened (T = 1/8, chosen on seeds 500–503 at 12 people for the smallest calibration error):
 untempered it said 0.26 on average where 91 % of the answers were right."""
 LOCALIZER_IDENTITY = TemporalParams(
-    position_weight=3.0, rebirth_penalty=4.0, confidence_temperature=4.0
+    position_weight=3.0, rebirth_penalty=4.0, confidence_temperature=4.0, min_score=-2.0
 )
 """``temporal`` parameters for a real localizer's tracks, which hop between people every
 second or two: the chain evidence is impure, so the device's current W position counts too
 (β = 3), and a rebirth link costs more (tuned on seeds 500–503, 2, 6 and 12 people, with the
 cascade's detections). The confidence is tempered (T = 4, chosen on seeds 500–503 at 12 people
 for the smallest calibration error): untempered, it said 0.36 on average where 17 % of the
-answers were right."""
+answers were right. A device stays unassigned only when every free track is 2 nats below
+the average (m₀ = −2; session 13, seeds 500–503, cascade, temporal after 10 s: with m₀ = 0
+it left the device unassigned at 12 % of the pairs at 2 people, against 0.7 % for
+``hungarian``; 2 / 4 / 6 / 12 people 51.8 / 30.9 / 21.3 / 16.7 % → 58.5 / 34.7 / 22.7 / 16.9 %;
+outsiders put on a person at 12 people 64.6 → 67.0 %)."""
 
 
 RELINK_CONFIDENCE = 0.99
