@@ -132,13 +132,17 @@ def _shares(tracking: TrackerConfig) -> dict[str, float]:
     return {k: float(np.mean(v)) for k, v in shares.items()}
 
 
+JOINT = LOCALIZER_TRACKING
+"""One joint assignment: the tracks break and swap under this noise, as they do on the
+cascade's detections in the dense simulated crowd."""
+
+
 def test_w_position_term_helps_when_tracks_fragment() -> None:
-    # LOCALIZER_TRACKING assigns jointly, and its tracks break and swap under this noise, as
-    # they do on the cascade's detections in the dense simulated crowd (measured: clean 0.58,
-    # localizer 0.67; on the cascade's tracks, tuning seeds 500–503, β = 3 gives 17.3 % after
-    # 10 s against 10.8 % with β = 0, measured with confirmed-first tracks)
+    # measured: clean 0.58, localizer 0.67; on the cascade's tracks, tuning seeds 500–503,
+    # β = 3 gives 17.3 % after 10 s against 10.8 % with β = 0, measured with confirmed-first
+    # tracks
     assert not LOCALIZER_TRACKING.confirmed_first
-    s = _shares(LOCALIZER_TRACKING)
+    s = _shares(JOINT)
     assert s["localizer"] >= 0.6
     assert s["localizer"] >= s["clean"] + 0.05
 
@@ -146,13 +150,25 @@ def test_w_position_term_helps_when_tracks_fragment() -> None:
 def test_confirmed_first_keeps_identities_under_localizer_noise() -> None:
     # in this sparse scene confirmed-first matching keeps the tracks on their people; on the
     # cascade's detections it tracks fewer people instead, so LOCALIZER_TRACKING leaves it off
-    old = _shares(LOCALIZER_TRACKING)
+    old = _shares(JOINT)
     new = _shares(dataclasses.replace(LOCALIZER_TRACKING, confirmed_first=True))
-    # measured: clean 0.58 → 0.75, localizer 0.67 → 0.74; with tracks that hold, the
+    # measured: clean 0.58 → 0.75, localizer 0.67 → 0.75; with tracks that hold, the
     # W-position term neither helps nor hurts here
     assert new["clean"] >= old["clean"] + 0.1
     assert new["localizer"] >= old["localizer"] + 0.04
     assert new["localizer"] >= new["clean"] - 0.03
+
+
+def test_isolated_first_keeps_most_of_it() -> None:
+    # serving first only the confirmed tracks without a confirmed neighbour within
+    # max_distance keeps most of confirmed-first's gain in this sparse scene (measured: clean
+    # 0.58 → 0.70, localizer 0.67 → 0.73); an option, off in LOCALIZER_TRACKING, where on the
+    # simulated crowds it changed nothing beyond noise (docs/tracking.md)
+    assert not LOCALIZER_TRACKING.isolated_first
+    old = _shares(JOINT)
+    new = _shares(dataclasses.replace(LOCALIZER_TRACKING, isolated_first=True))
+    assert new["clean"] >= old["clean"] + 0.08
+    assert new["localizer"] >= old["localizer"] + 0.04
 
 
 def test_localizer_device_heard_before_its_person_is_seen() -> None:

@@ -16,6 +16,18 @@ Confirmed tracks first (``confirmed_first``, a matching cascade as in DeepSORT)
     get the detections that are left. Measured on tuning scenes (12 people, truth + 0.2 m
     noise): a person keeps one track 7.1 s (duration-weighted mean) instead of 3.5 s
     (``docs/tracking.md``).
+
+Isolated tracks first (``isolated_first``)
+    Only the confirmed tracks with no other confirmed track within ``max_distance`` are served
+    first; the others and the tentative ones share one joint assignment of what is left. A
+    detection near an isolated track is its own person's (or an outlier of it), so a tentative
+    track born beside it from an outlier cannot take its detections and fragment the person.
+    In a crowd, where the neighbours' tracks are closer than that, a newcomer's tentative
+    track still competes with them, so people whose track was lost are picked up again, which
+    confirmed-first costs with a localizer's misses. Two people in 8 × 8 m at 0.3 m of error
+    went through 3.0 tracks each in 12 s instead of 5.0 jointly; on the simulated crowds it
+    moved identity and MOTA by noise-level amounts both ways, so ``LOCALIZER_TRACKING`` leaves
+    it off (``docs/tracking.md``, "Isolated tracks first").
 """
 
 from __future__ import annotations
@@ -42,6 +54,8 @@ class GatedHungarianAssociator:
     max_distance : hard Euclidean gate, metres (a coasting track's covariance grows; this keeps
         its gate from swallowing the crowd)
     confirmed_first : assign the confirmed tracks before the tentative ones (see above)
+    isolated_first : assign first only the confirmed tracks without another confirmed track
+        within ``max_distance`` (see above; ``confirmed_first`` wins when both are set)
     """
 
     def __init__(
@@ -51,12 +65,14 @@ class GatedHungarianAssociator:
         gate: float = CHI2_2DOF_99,
         max_distance: float = 1.0,
         confirmed_first: bool = False,
+        isolated_first: bool = False,
     ) -> None:
         self.updater = updater
         # inf: no gate of that kind
         self.gate = positive("gate", gate, finite=False, unit=" (a χ²₂ threshold)")
         self.max_distance = positive("max_distance", max_distance, finite=False, unit=" (m)")
         self.confirmed_first = bool(confirmed_first)
+        self.isolated_first = bool(isolated_first)
 
     def distances(
         self, tracks: list[Track], detections: np.ndarray
@@ -80,15 +96,29 @@ class GatedHungarianAssociator:
         d2 = np.einsum("nki,nij,nkj->nk", nu, Sinv, nu)
         return d2, np.sqrt(np.einsum("nki,nki->nk", nu, nu))
 
+    def _crowded(self, tracks: list[Track], confirmed: np.ndarray) -> np.ndarray:
+        """Which tracks have another confirmed track within ``max_distance`` (predicted
+        positions), ndarray of shape (n,) of bool."""
+        n = len(tracks)
+        if n < 2 or not confirmed.any():
+            return np.zeros(n, dtype=bool)
+        xy = np.array([tr.state.mean[:2] for tr in tracks])
+        d = np.linalg.norm(xy[:, None, :] - xy[None, confirmed, :], axis=2)  # (n, n_confirmed)
+        d[np.flatnonzero(confirmed), np.arange(int(confirmed.sum()))] = np.inf  # not itself
+        crowded: np.ndarray = (d <= self.max_distance).any(axis=1)
+        return crowded
+
     def associate(self, tracks: list[Track], detections: np.ndarray) -> Association:
         det = np.asarray(detections, dtype=float).reshape(-1, 2)
         n, k = len(tracks), len(det)
         d2, de = self.distances(tracks, det)
         gated = (d2 <= self.gate) & (de <= self.max_distance)
         pairs: list[tuple[int, int]] = []
-        if self.confirmed_first:
-            confirmed = np.array([tr.confirmed for tr in tracks], dtype=bool)
-            groups = [np.flatnonzero(confirmed), np.flatnonzero(~confirmed)]
+        if self.confirmed_first or self.isolated_first:
+            first = np.array([tr.confirmed for tr in tracks], dtype=bool)
+            if not self.confirmed_first:
+                first &= ~self._crowded(tracks, first)
+            groups = [np.flatnonzero(first), np.flatnonzero(~first)]
         else:
             groups = [np.arange(n)]
         free = np.ones(k, dtype=bool)

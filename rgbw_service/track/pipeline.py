@@ -47,6 +47,10 @@ class TrackerConfig:
     confirmed_first : assign detections to the confirmed tracks before the tentative ones
         (``GatedHungarianAssociator``); on by default, off in ``LOCALIZER_TRACKING`` (with a
         localizer's detections it tracked fewer people, see there)
+    isolated_first : assign first only the confirmed tracks with no other confirmed track
+        within ``max_distance`` (``GatedHungarianAssociator``; ignored with
+        ``confirmed_first``); off by default and in ``LOCALIZER_TRACKING`` (it fragments a
+        sparse scene less; on the simulated crowds it changed nothing beyond noise)
     error_floor : sd of the position error the filter's covariance misses, m; it widens
         ``error_m`` only (``Tracker``; ``docs/tracking.md``, "Error radius")
     """
@@ -57,6 +61,7 @@ class TrackerConfig:
     min_hits: int = 3
     max_coast_ms: int = 1500
     confirmed_first: bool = True
+    isolated_first: bool = False
     error_floor: float = 0.0
 
     def __post_init__(self) -> None:
@@ -74,7 +79,10 @@ class TrackerConfig:
             predictor=ConstantVelocityPredictor(q=self.q),
             updater=up,
             associator=GatedHungarianAssociator(
-                up, max_distance=self.max_distance, confirmed_first=self.confirmed_first
+                up,
+                max_distance=self.max_distance,
+                confirmed_first=self.confirmed_first,
+                isolated_first=self.isolated_first,
             ),
             initiator=MOfNInitiator(min_hits=self.min_hits),
             deleter=CoastingDeleter(max_coast_ms=self.max_coast_ms),
@@ -90,6 +98,9 @@ assignment, not confirmed-first: with the cascade's detections confirmed-first l
 identity accuracy as it was (tuning seeds 500–503: 17.3 % against 17.2 %) but tracked fewer
 people (carriers tracked 80.3 % against 86.0 %; ``make demo``, seed 7: tracked recall 75.4 %
 against 84.5 %), because a newcomer's first detections go to a neighbour's confirmed track.
+Not isolated-first either (session 13): it fragments a sparse scene less, but on the
+simulated crowds it moved identity and MOTA by noise-level amounts both ways
+(``docs/tracking.md``, "Isolated tracks first").
 The error floor of 0.3 m (chosen on seeds 500–503, cascade and rgbw-complete, for 95 % of the
 records matched to a person within ``error_m``) makes ``error_m`` a 95 % radius: without it,
 59 % of the cascade's matched records on the held-out seeds were within it."""
