@@ -509,7 +509,15 @@ def test_example_consumer_prints_every_update_whole_and_at_once(
         assert live() == want, f"{live()} of {want} lines so far"
     finally:
         proc.send_signal(signal.SIGINT)  # Ctrl-C
-        _, err = proc.communicate(timeout=10)
+        try:  # generous: once, on a loaded 2-core machine, 10 s were not enough
+            _, err = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
+            pytest.fail(
+                "the example did not exit within 30 s of Ctrl-C; its stderr: "
+                + err.decode(errors="replace")[-2000:]
+            )
         reader.join(timeout=5)
     while not lines.empty():
         got.append(lines.get())
