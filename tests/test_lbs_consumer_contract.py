@@ -468,9 +468,17 @@ def test_example_consumer_prints_every_update_whole_and_at_once(
     """Its lines reach a pipe as they come (not when it exits), none garbled: Zenoh runs the
     callbacks of its two subscribers in several threads at once."""
     d, _ = served
-    cmd = [sys.executable, "-I", str(EXAMPLE), "--site", SITE,
-           "--connect", f"tcp/127.0.0.1:{d.port}"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    args = [str(EXAMPLE), "--site", SITE, "--connect", f"tcp/127.0.0.1:{d.port}"]
+    # Ctrl-C must raise KeyboardInterrupt in the example even when this suite runs in the
+    # background of a non-interactive shell, whose jobs (and their children) ignore SIGINT:
+    # Python then leaves SIGINT ignored at start-up, and the example would never stop
+    run = (
+        "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        f"sys.argv = {args!r}; runpy.run_path(sys.argv[0], run_name='__main__')"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-I", "-c", run], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
     assert proc.stdout is not None
     lines: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     reader = threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True)  # type: ignore[union-attr]
@@ -509,13 +517,13 @@ def test_example_consumer_prints_every_update_whole_and_at_once(
         assert live() == want, f"{live()} of {want} lines so far"
     finally:
         proc.send_signal(signal.SIGINT)  # Ctrl-C
-        try:  # generous: once, on a loaded 2-core machine, 10 s were not enough
-            _, err = proc.communicate(timeout=30)
+        try:
+            _, err = proc.communicate(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
             _, err = proc.communicate()
             pytest.fail(
-                "the example did not exit within 30 s of Ctrl-C; its stderr: "
+                "the example did not exit within 10 s of Ctrl-C; its stderr: "
                 + err.decode(errors="replace")[-2000:]
             )
         reader.join(timeout=5)
