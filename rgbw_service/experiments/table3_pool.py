@@ -22,6 +22,8 @@ W_ONLY = "w_only"
 
 _ALL = ("accuracy", "carrier_tracked")
 _AFTER = ("accuracy_after_10s", "mean_confidence_after_10s", "calibration_error_after_10s")
+_ROW = ("accuracy", "accuracy_after_10s", "carrier_tracked", *_AFTER[1:], "uncarried_on_person")
+"""The row's shares in table3's order (the JSON keys as they were)."""
 
 
 def add_summary(agg: dict[str, list[float]], method: str, summary: dict[str, Any]) -> None:
@@ -42,11 +44,9 @@ def add_summary(agg: dict[str, list[float]], method: str, summary: dict[str, Any
 def method_row(agg: dict[str, list[float]], method: str) -> dict[str, float]:
     """The row's ``{method}_{share}`` from the pooled sums (NaN without pairs)."""
     out = {}
-    for k in ("accuracy", "accuracy_after_10s", "carrier_tracked", *_AFTER[1:]):
+    for k in _ROW:
         total, pairs = agg.get(f"{method}.{k}", (0.0, 0.0))
         out[f"{method}_{k}"] = total / pairs if pairs else math.nan
-    total, pairs = agg.get(f"{method}.uncarried_on_person", (0.0, 0.0))
-    out[f"{method}_uncarried_on_person"] = total / pairs if pairs else math.nan
     return out
 
 
