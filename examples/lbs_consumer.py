@@ -31,10 +31,17 @@ import zenoh
 def occupancy_line(occ: dict[str, Any]) -> str:
     lag = occ["published"] - occ["t"]
     people = ", ".join(
-        f"({p['x']:.1f}, {p['y']:.1f})" + (f" {p['device']}" if p["device"] else "")
+        f"({p['x']:.1f}, {p['y']:.1f})" + "".join(f" {d}" for d in _devices(p))
         for p in occ["people"]
     )
     return f"t={occ['t']} +{lag} ms: {len(occ['people'])} people {people}"
+
+
+def _devices(p: dict[str, Any]) -> list[str]:
+    """Every device of a person (a phone and a watch); older daemons send only ``device``."""
+    if "devices" in p:
+        return [d["device"] for d in p["devices"]]
+    return [p["device"]] if p["device"] else []
 
 
 def identity_line(m: dict[str, Any]) -> str:

@@ -383,7 +383,8 @@ PERSON = st.builds(
     confidence=SHARE,
     error_m=FINITE,
     device_confidence=st.none() | SHARE,
-)
+    more_devices=st.lists(st.tuples(CHUNK, SHARE), max_size=2, unique_by=lambda d: d[0]).map(tuple),
+).filter(lambda p: not p.more_devices or p.device not in {None, *dict(p.more_devices)})
 
 
 @FAST
@@ -397,6 +398,11 @@ def test_output_round_trips_are_the_identity(
         if p.device is not None:
             ident = codec.pack(codec.identity_payload(t, published, p))
             assert codec.decode_identity(ident) == (t, published, p)
+        for dev, conf in p.more_devices:  # a second device's payload: it at top level
+            ident = codec.pack(codec.identity_payload(t, published, p, dev))
+            _, _, back = codec.decode_identity(ident)
+            assert (back.device, back.device_confidence) == (dev, conf)
+            assert set(back.devices) == set(p.devices)
 
 
 # -- regressions (found by the fuzzing above) -------------------------------------------------

@@ -296,10 +296,18 @@ def _check_person(p: dict[str, Any], where: str) -> None:
     assert type(p["confidence"]) is float and 0.0 <= p["confidence"] <= 1.0, where
     assert type(p["error_m"]) is float and 0.0 < p["error_m"] < math.inf, where
     if p["device"] is None:
-        assert "device_confidence" not in p, where
+        assert "device_confidence" not in p and "devices" not in p, where
     else:
         dc = p["device_confidence"]
         assert type(dc) is float and 0.0 <= dc <= 1.0, where
+        # every device of the person, most probable first; the top-level one among them
+        devs = p["devices"]
+        assert all(set(d) == {"device", "confidence"} for d in devs), where
+        assert all(type(d["confidence"]) is float for d in devs), where
+        confs = [d["confidence"] for d in devs]
+        assert confs == sorted(confs, reverse=True), where
+        ids = [d["device"] for d in devs]
+        assert p["device"] in ids and len(ids) == len(set(ids)), where
 
 
 def test_occupancy_keys_encoding_fields_and_units(served: tuple[Daemon, Run]) -> None:
@@ -315,7 +323,8 @@ def test_occupancy_keys_encoding_fields_and_units(served: tuple[Daemon, Run]) ->
         assert run.started_ms - 1000 <= occ["published"] <= run.ended_ms + 1000
         for i, p in enumerate(occ["people"]):
             _check_person(p, f"t={occ['t']} people.{i}")
-        devices = [p["device"] for p in occ["people"] if p["device"] is not None]
+        devices = [d["device"] for p in occ["people"] for d in p.get("devices", [])]
+        assert all(p["devices"][0]["device"] == p["device"] for p in occ["people"] if p["device"])
         tracks = [p["track"] for p in occ["people"]]
         assert len(devices) == len(set(devices)), devices  # a device is one person's
         assert len(tracks) == len(set(tracks)), tracks  # and a track id too
@@ -361,13 +370,21 @@ def test_identity_repeats_the_persons_fields_of_the_same_frame(
         assert m["device"] is not None and m["track"] is not None
         occ = frames[m["t"]]
         assert m["published"] == occ["published"]
-        [person] = [p for p in occ["people"] if p["device"] == m["device"]]
-        assert {k: m[k] for k in person} == person
+        # the person who holds the device: the top-level device, or a second one
+        [person] = [p for p in occ["people"] if m["device"] in _ids(p)]
+        mine = {k: v for k, v in person.items() if k not in ("device", "device_confidence")}
+        assert {k: m[k] for k in mine} == mine
+        [conf] = [d["confidence"] for d in person["devices"] if d["device"] == m["device"]]
+        assert m["device_confidence"] == conf
         assert m["t"] > last_t.get(m["device"], -1)  # each device's updates in time order
         last_t[m["device"]] = m["t"]
         seen.setdefault(m["t"], set()).add(m["device"])
     for t, occ in frames.items():  # and every assigned device of a frame got one
-        assert seen.get(t, set()) == {p["device"] for p in occ["people"] if p["device"]}
+        assert seen.get(t, set()) == {d for p in occ["people"] for d in _ids(p)}
+
+
+def _ids(person: dict[str, Any]) -> list[str]:
+    return [d["device"] for d in person.get("devices", [])]
 
 
 # -- the state queryables after the replay -----------------------------------------------------

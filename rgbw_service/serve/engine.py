@@ -173,6 +173,7 @@ class TrackingEngine:
                 confidence=r.confidence,
                 error_m=r.error_m,
                 device_confidence=r.device_confidence if r.device is not None else None,
+                more_devices=tuple(zip(r.devices[1:], r.device_confidences[1:], strict=True)),
             )
             for r in res.records[self.method]
         ]

@@ -268,10 +268,10 @@ class Service:
         self.publisher.put(self._occupancy_key, occ)
         ident: dict[str, bytes] = {}
         for p in people:
-            if p.device is not None:
-                data = codec.pack(codec.identity_payload(frame.t, now, p))
-                self.publisher.put(keys.identity(self.site.site, p.device), data)
-                ident[p.device] = data
+            for dev, _ in p.devices:  # every device of the person (a phone and a watch)
+                data = codec.pack(codec.identity_payload(frame.t, now, p, dev))
+                self.publisher.put(keys.identity(self.site.site, dev), data)
+                ident[dev] = data
         with self._lock:
             self._state_occupancy = occ
             self._state_identity.update((d, (frame.t, now, data)) for d, data in ident.items())

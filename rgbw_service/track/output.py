@@ -26,7 +26,8 @@ class PersonRecord:
     x, y : position, metres
     track : public track id (stable across re-identification by device)
     device : the assigned device with the highest confidence, or None
-    devices : every device assigned to this person (a person may carry two)
+    devices : every device assigned to this person (a person may carry two), most probable first
+    device_confidences : the posterior probability of each of ``devices``
     confidence : track confidence in [0, 1] (share of recent frames with a detection)
     device_confidence : posterior probability of ``device`` (0 without a device)
     error_m : 95 % position error radius, metres
@@ -41,6 +42,7 @@ class PersonRecord:
     confidence: float
     device_confidence: float
     error_m: float
+    device_confidences: tuple[float, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -150,6 +152,7 @@ def person_records(
                 confidence=s.confidence,
                 device_confidence=devs[0][0] if devs else 0.0,
                 error_m=s.error_m,
+                device_confidences=tuple(c for c, _ in devs),
             )
         )
     return out

@@ -261,9 +261,11 @@ class PersonOut:
     """One located person in an occupancy or identity payload.
 
     ``x``, ``y`` in metres; ``track`` the track id (None before one is given); ``device`` the
-    assigned device id (None when none is); ``confidence`` in [0, 1], how sure rgbw is that a
-    person is there; ``error_m`` an error radius in metres; ``device_confidence`` in [0, 1],
-    the posterior probability of ``device`` (None without a device).
+    assigned device id with the highest posterior (None when none is); ``confidence`` in
+    [0, 1], how sure rgbw is that a person is there; ``error_m`` an error radius in metres;
+    ``device_confidence`` in [0, 1], the posterior probability of ``device`` (None without a
+    device); ``more_devices`` the person's other assigned devices, ``(id, posterior)``, most
+    probable first (a person may carry a phone and a watch).
     """
 
     x: float
@@ -273,8 +275,19 @@ class PersonOut:
     confidence: float = 0.0
     error_m: float = 1.0
     device_confidence: float | None = None
+    more_devices: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def devices(self) -> tuple[tuple[str, float], ...]:
+        """Every assigned device, ``(id, posterior)``: ``device`` first, then ``more_devices``
+        (a missing ``device_confidence`` reads as 0)."""
+        if self.device is None:
+            return ()
+        return ((self.device, self.device_confidence or 0.0), *self.more_devices)
 
     def as_map(self) -> dict[str, Any]:
+        if self.more_devices and self.device is None:
+            raise PayloadError("device: more_devices need a first device")
         out: dict[str, Any] = {
             "x": float(self.x),
             "y": float(self.y),
@@ -285,6 +298,8 @@ class PersonOut:
         }
         if self.device_confidence is not None:
             out["device_confidence"] = _share(self.device_confidence)
+        if self.device is not None:
+            out["devices"] = [{"device": d, "confidence": _share(c)} for d, c in self.devices]
         return out
 
 
@@ -300,25 +315,33 @@ def occupancy_payload(t: int, published: int, people: Iterable[PersonOut]) -> di
     return {"t": int(t), "published": int(published), "people": [p.as_map() for p in people]}
 
 
-def identity_payload(t: int, published: int, person: PersonOut) -> dict[str, Any]:
+def identity_payload(
+    t: int, published: int, person: PersonOut, device: str | None = None
+) -> dict[str, Any]:
     """``rgbw/<site>/identity/<device>``: ``{"t", "published", "device", "x", "y", "track",
-    "confidence", "error_m", "device_confidence"}`` (only for a person with a device;
-    ``device_confidence`` when the person has one)."""
+    "confidence", "error_m", "device_confidence", "devices"}`` for one of the person's devices
+    (``device``, default the most probable): its id and posterior at top level, and the
+    person's whole ``devices`` list as in the occupancy."""
     if person.device is None:
         raise PayloadError("device: an identity payload needs an assigned device")
     m = person.as_map()
+    dev = person.device if device is None else device
+    conf = dict(person.devices)
+    if dev not in conf:
+        raise PayloadError(f"device: expected one of the person's devices, got {shown(dev)}")
     out = {
         "t": int(t),
         "published": int(published),
-        "device": m["device"],
+        "device": dev,
         "x": m["x"],
         "y": m["y"],
         "track": m["track"],
         "confidence": m["confidence"],
         "error_m": m["error_m"],
     }
-    if "device_confidence" in m:
-        out["device_confidence"] = m["device_confidence"]
+    if dev != person.device or person.device_confidence is not None:
+        out["device_confidence"] = _share(conf[dev])
+    out["devices"] = m["devices"]
     return out
 
 
@@ -339,7 +362,9 @@ def _number(p: Mapping[str, Any], name: str, where: str, default: float | None =
 def _person(p: Any, where: str, *, device_required: bool = False) -> PersonOut:
     """One person of an output payload, with the documented types: ``x``, ``y``, ``confidence``,
     ``error_m``, ``device_confidence`` numbers (ints accepted), ``track`` an int or nil,
-    ``device`` an id or nil; anything else is refused (``"1.5"`` is no ``x``, 1.7 no track)."""
+    ``device`` an id or nil, ``devices`` (optional) an array of ``{"device", "confidence"}``
+    maps that holds ``device``; anything else is refused (``"1.5"`` is no ``x``, 1.7 no
+    track)."""
     if not isinstance(p, Mapping):
         raise PayloadError(f"{where}: expected a map")
     track = p.get("track")
@@ -361,7 +386,32 @@ def _person(p: Any, where: str, *, device_required: bool = False) -> PersonOut:
         confidence=_number(p, "confidence", where, 0.0),
         error_m=_number(p, "error_m", where, float("nan")),
         device_confidence=None if dc is None else _number(p, "device_confidence", where),
+        more_devices=_more_devices(p, device, where),
     )
+
+
+def _more_devices(p: Mapping[str, Any], device: str | None, where: str) -> tuple[Any, ...]:
+    """The ``devices`` entries other than ``device``, checked (optional: older payloads)."""
+    if "devices" not in p:
+        return ()
+    items, at = p["devices"], f"{where}.devices"
+    if not isinstance(items, list):
+        raise PayloadError(f"{at}: expected an array, got {type(items).__name__} {shown(items)}")
+    seen: list[str] = []
+    out = []
+    for k, item in enumerate(items):
+        if not isinstance(item, Mapping):
+            raise PayloadError(f"{at}.{k}: expected a map, got {type(item).__name__}")
+        raw: Any = item.get("device")
+        dev = check_chunk(raw, f"{at}.{k}.device")
+        if dev in seen:
+            raise PayloadError(f"{at}.{k}.device: {shown(dev)} is listed twice")
+        seen.append(dev)
+        if dev != device:
+            out.append((dev, _number(item, "confidence", f"{at}.{k}")))
+    if seen and device not in seen:
+        raise PayloadError(f"{at}: expected the device {shown(device)} among them, got {seen}")
+    return tuple(out)
 
 
 def decode_occupancy(payload: Any) -> tuple[int, int, list[PersonOut]]:
