@@ -102,6 +102,7 @@ class Daemon:
     port: int  # the daemon's own listen port
     occupancy: list[tuple[str, str, bytes]] = field(default_factory=list)
     identity: list[tuple[str, str, bytes]] = field(default_factory=list)
+    radio: list[tuple[str, str, bytes]] = field(default_factory=list)
     last_t: int = 0  # the capture time of the last frame replayed into it
 
     def get(self, selector: str) -> list[zenoh.Reply]:
@@ -125,7 +126,7 @@ class Daemon:
         session has what it published then; return those occupancy and identity payloads."""
         before = self.counters()
         done0 = before.get("frames_published", 0) + before.get("frames_skipped", 0)
-        n_occ, n_id = len(self.occupancy), len(self.identity)
+        n_occ, n_id, n_radio = len(self.occupancy), len(self.identity), len(self.radio)
         frames = _frame_times(rec)
         pub = ZenohPublisher(self.session)
         try:
@@ -142,10 +143,13 @@ class Daemon:
         c = self.counters()
         want_occ = c["frames_published"] - before.get("frames_published", 0)
         want_id = c.get("identity_published", 0) - before.get("identity_published", 0)
+        want_radio = c.get("radio_published", 0) - before.get("radio_published", 0)
         _until(
             "this session's copy",
             lambda: (
-                len(self.occupancy) >= n_occ + want_occ and len(self.identity) >= n_id + want_id
+                len(self.occupancy) >= n_occ + want_occ
+                and len(self.identity) >= n_id + want_id
+                and len(self.radio) >= n_radio + want_radio
             ),
         )
         return (
@@ -181,6 +185,10 @@ def _daemon(*flags: str, ident: str = "qa") -> Iterator[Daemon]:
                 lambda s: d.identity.append(
                     (str(s.key_expr), str(s.encoding), s.payload.to_bytes())
                 ),
+            ),
+            session.declare_subscriber(
+                f"rgbw/{SITE}/radio/*",
+                lambda s: d.radio.append((str(s.key_expr), str(s.encoding), s.payload.to_bytes())),
             ),
         ]
         th = threading.Thread(target=serve_cli.run, args=(args, stop), daemon=True)
@@ -218,6 +226,7 @@ class Run:
     status_before: dict[str, Any]
     occupancy: list[tuple[str, str, bytes]]
     identity: list[tuple[str, str, bytes]]
+    radio: list[tuple[str, str, bytes]]
     counters: dict[str, int]
     after: dict[str, list[zenoh.Reply]]  # selector → replies once every frame was processed
     started_ms: int
@@ -242,6 +251,7 @@ SELECTORS = (
     f"rgbw/{SITE}/state/**",
     keys.state_identity(SITE, "*"),
     f"rgbw/{SITE}/state/identity/**",
+    keys.state_radio(SITE, "*"),
     UNKNOWN,
     "rgbw/elsewhere/state/occupancy",
 )
@@ -260,8 +270,8 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Daemon, R
         counters = d.counters()
         after = {sel: d.get(sel) for sel in SELECTORS}
         run = Run(
-            rec, before, status_before, list(d.occupancy), list(d.identity), counters, after,
-            started, _now_ms(),
+            rec, before, status_before, list(d.occupancy), list(d.identity), list(d.radio),
+            counters, after, started, _now_ms(),
         )  # fmt: skip
         yield d, run
 
@@ -387,6 +397,33 @@ def _ids(person: dict[str, Any]) -> list[str]:
     return [d["device"] for d in person.get("devices", [])]
 
 
+def test_radio_gives_each_new_sample_s_w_only_position(served: tuple[Daemon, Run]) -> None:
+    """Every heard device, assigned or not: one payload per RSS sample, at the frame whose
+    window first holds it, in the site's frame with the documented fields and types."""
+    _, run = served
+    assert len(run.radio) == run.counters["radio_published"] > 0
+    frames = {_unpack(d)["t"]: _unpack(d)["published"] for _, _, d in run.occupancy}
+    heard: dict[str, list[int]] = {}
+    for key, encoding, data in run.radio:
+        m = _unpack(data)
+        assert encoding == MSGPACK and key == keys.radio(SITE, m["device"])
+        assert set(m) == _documented("rgbw/<site>/radio/<device>")
+        assert type(m["x"]) is float and type(m["y"]) is float
+        assert GROUND.x_min - 3 <= m["x"] <= GROUND.x_max + 3, m
+        assert GROUND.y_min - 3 <= m["y"] <= GROUND.y_max + 3, m
+        assert m["error_m"] == 2.2 and type(m["rings"]) is int and m["rings"] >= 2
+        assert m["published"] == frames[m["t"]]  # sent with that frame's occupancy
+        heard.setdefault(m["device"], []).append(m["t"])
+    samples: dict[str, list[int]] = {}
+    for _, key, payload in run.rec.iter_raw():
+        if "/rss/" in key:
+            samples.setdefault(payload["device"], []).append(payload["t"])
+    assert set(heard) == set(samples)  # every device heard, assigned or not
+    for dev, ts in heard.items():
+        assert ts == sorted(set(ts))  # one per frame at most, in time order
+        assert len(ts) <= len(samples[dev])  # at most one per sample
+
+
 # -- the state queryables after the replay -----------------------------------------------------
 def test_state_queryables_answer_the_last_payloads(served: tuple[Daemon, Run]) -> None:
     _, run = served
@@ -404,9 +441,14 @@ def test_state_queryables_answer_the_last_payloads(served: tuple[Daemon, Run]) -
         for dev, data in last.items():
             ok = got[keys.state_identity(SITE, dev)]
             assert str(ok.encoding) == MSGPACK and ok.payload.to_bytes() == data
+    radio = {_unpack(data)["device"]: data for _, _, data in run.radio}  # the last of each
+    got = {str(r.ok.key_expr): r.ok.payload.to_bytes() for r in run.after[keys.state_radio(SITE)]}
+    assert got == {keys.state_radio(SITE, d): data for d, data in radio.items()}
     every = [str(r.ok.key_expr) for r in run.after[f"rgbw/{SITE}/state/**"] if r.ok]
     assert sorted(every) == sorted(
-        [keys.state_occupancy(SITE)] + [keys.state_identity(SITE, d) for d in last]
+        [keys.state_occupancy(SITE)]
+        + [keys.state_identity(SITE, d) for d in last]
+        + [keys.state_radio(SITE, d) for d in radio]
     )
     # unknown devices and other sites: no reply, not an error
     assert run.after[UNKNOWN] == []

@@ -60,7 +60,7 @@ def test_the_engine_passes_the_second_device_on() -> None:
         t=T, x=1.0, y=2.0, track=4, device="phone", devices=("phone", "watch"),
         confidence=0.9, device_confidence=0.7, error_m=0.8, device_confidences=(0.7, 0.4),
     )  # fmt: skip
-    engine.pipeline.step = lambda frame, det: SimpleNamespace(records={"temporal": [rec]})  # type: ignore[method-assign]
+    engine.pipeline.step = lambda frame, det: SimpleNamespace(records={"temporal": [rec]}, fresh=())  # type: ignore[method-assign]
     cam = site.camera(None)
     [out] = engine.process(FrameBundle(T, cam.id, np.zeros((cam.height, cam.width), bool), ()))
     assert out == BOTH

@@ -40,7 +40,9 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--site", type=Path, required=True, help="site file")
     p.add_argument("-o", "--output", type=Path, required=True, help="recording directory")
-    p.add_argument("--outputs", action="store_true", help="also record occupancy and identity")
+    p.add_argument(
+        "--outputs", action="store_true", help="also record occupancy, identity and radio"
+    )
     p.add_argument(
         "--seconds",
         type=float,
@@ -76,7 +78,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
     exprs = list(keys.inputs_all(site.site))
     if args.outputs:
-        exprs += [keys.occupancy(site.site), f"{keys.ROOT}/{site.site}/identity/*"]
+        exprs += list(keys.outputs_all(site.site))
     # the session first: one that cannot open leaves no directory or empty recording in -o
     with stop_on_signals(stop), open_session(conf) as session:
         try:

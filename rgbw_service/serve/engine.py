@@ -2,7 +2,7 @@
 
 - :class:`LocalizerEngine` — localization only: people without tracks or devices.
 - :class:`TrackingEngine` — localizer → tracker → device identity (the product): people with
-  track ids and device ids.
+  track ids and device ids, and each heard device's W-only position (:meth:`radio_positions`).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import inspect
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -20,7 +20,7 @@ import numpy as np
 from rgbw_service.methods.base import Localizer
 from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import FrameBundle
-from rgbw_service.wire.codec import PersonOut
+from rgbw_service.wire.codec import PersonOut, RadioOut
 
 if TYPE_CHECKING:
     from rgbw_service.radio.pipeline import WPipeline
@@ -130,6 +130,12 @@ class TrackingEngine:
         self._t: int | None = None
         self.swaps = 0
         self.restarts = 0
+        self._radio: list[RadioOut] = []
+
+    def radio_positions(self) -> list[RadioOut]:
+        """The W-only positions of the devices with a new RSS sample at the last frame
+        :meth:`process` ran (one per sample; none for a device with fewer than two rings)."""
+        return self._radio
 
     def offer(self, localizer: Localizer, w_pipeline: Any) -> None:
         """Hand over a localizer and a W pipeline built on a new radio model (from another
@@ -162,8 +168,10 @@ class TrackingEngine:
             self.pipeline.tracker.continue_ids(old.tracker)
             self.restarts += 1
         self._t = frame.t
+        self._radio = []
         det = np.asarray(self.localizer.localize(frame), dtype=float).reshape(-1, 2)
         res = self.pipeline.step(frame, det)
+        self._radio = _radio_of(self.w.last, res.fresh)
         return [
             PersonOut(
                 x=r.x,
@@ -177,6 +185,20 @@ class TrackingEngine:
             )
             for r in res.records[self.method]
         ]
+
+
+def _radio_of(fw: Any, fresh: Sequence[str]) -> list[RadioOut]:
+    """Each fresh device's W-only position: the centre of mass of its rings' intersection."""
+    from rgbw_service.radio.wdata import POSITION_RADIUS_M
+
+    new = set(fresh)
+    return [
+        RadioOut(
+            o.device, float(o.position[0]), float(o.position[1]), POSITION_RADIUS_M, len(o.rings)
+        )
+        for o in (fw.devices if fw is not None else ())
+        if o.device in new and o.position is not None
+    ]
 
 
 _W_SETTINGS = (

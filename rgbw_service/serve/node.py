@@ -51,6 +51,9 @@ class ServeNode:
         self._decls.append(
             session.declare_queryable(keys.state_identity(site, "*"), self._on_state_identity)
         )
+        self._decls.append(
+            session.declare_queryable(keys.state_radio(site, "*"), self._on_state_radio)
+        )
         self.presence = Presence(
             session, site=site, role=ROLE, ident=ident, snapshot=service.snapshot
         )
@@ -71,9 +74,16 @@ class ServeNode:
             query.reply(key, data, encoding=self._encoding)
 
     def _on_state_identity(self, query: zenoh.Query) -> None:
+        self._reply_each(query, self.service.state_identity("*"))
+
+    def _on_state_radio(self, query: zenoh.Query) -> None:
+        self._reply_each(query, self.service.state_radio("*"))
+
+    def _reply_each(self, query: zenoh.Query, states: list[tuple[str, bytes]]) -> None:
+        """Reply with each ``(key, payload)`` the query's key expression intersects."""
         with query:
             asked = zenoh.KeyExpr(str(query.key_expr))
-            for key, data in self.service.state_identity("*"):
+            for key, data in states:
                 if asked.intersects(zenoh.KeyExpr(key)):
                     query.reply(key, data, encoding=self._encoding)
 

@@ -7,7 +7,7 @@ Two worker threads, no work in the transport's callbacks:
   :class:`~rgbw_service.stream.fuser.Fuser` and puts released frames in a
   :class:`~rgbw_service.serve.latest.LatestSlot`;
 - the **compute** thread takes the newest frame, runs the engine (localization, tracking,
-  identity) and publishes occupancy and identity payloads through a
+  identity) and publishes occupancy, identity and radio payloads through a
   :class:`~rgbw_service.transport.publisher.Publisher`.
 
 The last outputs are kept, ready-serialised, for the state queryables; :meth:`Service.snapshot`
@@ -21,12 +21,13 @@ import queue
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 
 from rgbw_service.errors import InputError, PayloadError
+from rgbw_service.serve.device_state import LastPerDevice
 from rgbw_service.serve.latest import LatestSlot
 from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.site.model import Site
@@ -34,7 +35,7 @@ from rgbw_service.stream.frames import DEFAULT_WINDOW_MS, FrameBundle
 from rgbw_service.stream.fuser import DEFAULT_SKEW_MS, DEFAULT_WAIT_MS, Fuser
 from rgbw_service.transport.publisher import Publisher
 from rgbw_service.wire import codec, keys
-from rgbw_service.wire.codec import FgFrame, PersonOut, RssSample
+from rgbw_service.wire.codec import FgFrame, PersonOut, RadioOut, RssSample
 
 DEFAULT_IDENTITY_TTL_MS = 3_600_000
 """How long the identity state keeps a device after its last update (1 h)."""
@@ -65,7 +66,11 @@ def wall_ms() -> int:
 
 
 class Engine(Protocol):
-    """Turns a synchronised frame into located people (with track and device when known)."""
+    """Turns a synchronised frame into located people (with track and device when known).
+
+    An engine may also have ``radio_positions() -> list[RadioOut]``, the W-only positions of
+    the devices heard anew at the frame it last processed (``TrackingEngine`` has); the service
+    publishes them on ``rgbw/<site>/radio/<device>``."""
 
     def process(self, frame: FrameBundle) -> list[PersonOut]: ...
 
@@ -85,10 +90,11 @@ class Service:
     clock_ms : wall clock in UNIX ms (injectable for tests)
     on_output : called by the compute thread after each published frame (tests, demo view)
     selfcal : live self-calibration fed with every processed frame (None: off)
-    identity_ttl_ms : the identity state (``state/identity/<device>``) answers for a device this
-        long after its last update, ms, by ``clock_ms`` at the query against the update's
-        ``published`` time; entries older by the same clock are also removed (checked every
-        10 s of frame time) so that memory stays bounded when phones change their addresses
+    identity_ttl_ms : the identity and radio states (``state/identity/<device>``,
+        ``state/radio/<device>``) answer for a device this long after its last update, ms, by
+        ``clock_ms`` at the query against the update's ``published`` time; entries older by
+        the same clock are also removed (checked every 10 s of frame time) so that memory
+        stays bounded when phones change their addresses
     """
 
     def __init__(
@@ -134,8 +140,8 @@ class Service:
         self._engine_ms: deque[float] = deque(maxlen=2000)  # wall time per frame
         self._engine_cpu_ms: deque[float] = deque(maxlen=2000)  # the compute thread's CPU
         self._state_occupancy: bytes | None = None
-        # device → (frame t, published: clock_ms at the update, payload)
-        self._state_identity: dict[str, tuple[int, int, bytes]] = {}
+        self._state_identity = LastPerDevice(identity_ttl_ms)
+        self._state_radio = LastPerDevice(identity_ttl_ms)
         self.identity_ttl_ms = int(identity_ttl_ms)
         self._swept = 0
         self._last_error_ms: int | None = None  # clock_ms at the last engine/compute/ingest error
@@ -241,6 +247,8 @@ class Service:
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
             people = self.engine.process(frame)
+            radio_of = getattr(self.engine, "radio_positions", None)
+            radio: list[RadioOut] = radio_of() if callable(radio_of) else []
         except Exception as exc:  # one bad frame must not stop the service
             self._inc("engine_errors", 1)
             self._last_error_ms = self.clock_ms()
@@ -252,7 +260,7 @@ class Service:
             self._engine_ms.append(spent)
             self._engine_cpu_ms.append(cpu)
         try:
-            self.publish(frame, people)
+            self.publish(frame, people, radio)
             if self.selfcal is not None:
                 self.selfcal.observe(frame, people)
                 self.selfcal.maybe_refit()
@@ -262,7 +270,11 @@ class Service:
             log.exception("publishing frame t=%d failed: %s", frame.t, exc)
         return True
 
-    def publish(self, frame: FrameBundle, people: list[PersonOut]) -> None:
+    def publish(
+        self, frame: FrameBundle, people: list[PersonOut], radio: Sequence[RadioOut] = ()
+    ) -> None:
+        """Put the frame's occupancy, an identity payload per assigned device and a radio
+        payload per device with a new W-only position; keep them for the state queryables."""
         now = self.clock_ms()
         occ = codec.pack(codec.occupancy_payload(frame.t, now, people))
         self.publisher.put(self._occupancy_key, occ)
@@ -272,22 +284,27 @@ class Service:
                 data = codec.pack(codec.identity_payload(frame.t, now, p, dev))
                 self.publisher.put(keys.identity(self.site.site, dev), data)
                 ident[dev] = data
+        wpos: dict[str, bytes] = {}
+        for r in radio:
+            wpos[r.device] = codec.pack(codec.radio_payload(frame.t, now, r))
+            self.publisher.put(keys.radio(self.site.site, r.device), wpos[r.device])
         with self._lock:
             self._state_occupancy = occ
-            self._state_identity.update((d, (frame.t, now, data)) for d, data in ident.items())
+            self._state_identity.update(now, ident.items())
+            self._state_radio.update(now, wpos.items())
             self._latency_ms.append(now - frame.t)
             if not 0 <= frame.t - self._swept < 10_000:  # also when the camera's clock went back
                 self._swept = frame.t
                 # the query's clock (clock_ms at the update), not frame time: in a replay
                 # faster than real time frame time runs ahead, and the sweep would forget
                 # devices that the query still answers for
-                horizon = now - self.identity_ttl_ms
-                old = [d for d, (_, pub, _) in self._state_identity.items() if pub < horizon]
-                for d in old:
-                    del self._state_identity[d]
+                self._state_identity.sweep(now)
+                self._state_radio.sweep(now)
         self._inc("frames_published", 1)
         self._inc("people_published", len(people))
         self._inc("identity_published", len(ident))
+        if wpos:
+            self._inc("radio_published", len(wpos))
         if self.on_output is not None:
             self.on_output(frame, people, now)
 
@@ -299,14 +316,18 @@ class Service:
     def state_identity(self, device: str = "*") -> list[tuple[str, bytes]]:
         """The last identity payload of ``device`` (``*``: of every device), for the devices
         updated within ``identity_ttl_ms`` of now (``clock_ms``), also when frames stopped."""
-        horizon = self.clock_ms() - self.identity_ttl_ms
+        now = self.clock_ms()
         with self._lock:
-            items = list(self._state_identity.items())
-        return [
-            (keys.state_identity(self.site.site, d), data)
-            for d, (_, published, data) in items
-            if published >= horizon and (device == "*" or d == device)
-        ]
+            items = self._state_identity.answer(now, device)
+        return [(keys.state_identity(self.site.site, d), data) for d, data in items]
+
+    def state_radio(self, device: str = "*") -> list[tuple[str, bytes]]:
+        """The last radio payload of ``device`` (``*``: of every device), kept as long as the
+        identity state (``identity_ttl_ms``)."""
+        now = self.clock_ms()
+        with self._lock:
+            items = self._state_radio.answer(now, device)
+        return [(keys.state_radio(self.site.site, d), data) for d, data in items]
 
     def snapshot(self) -> dict[str, Any]:
         """Counters, health and the camera localized, for the status queryable (cheap; no

@@ -27,10 +27,13 @@ from rgbw_service.wire.fields import T_MAX, as_map, int_field, pack, str_field, 
 from rgbw_service.wire.keys import check_chunk, shown
 from rgbw_service.wire.outputs import (
     PersonOut,
+    RadioOut,
     decode_identity,
     decode_occupancy,
+    decode_radio,
     identity_payload,
     occupancy_payload,
+    radio_payload,
 )
 
 __all__ = [
@@ -41,11 +44,13 @@ __all__ = [
     "FgFrame",
     "Message",
     "PersonOut",
+    "RadioOut",
     "RssSample",
     "decode",
     "decode_fg",
     "decode_identity",
     "decode_occupancy",
+    "decode_radio",
     "decode_rss",
     "encode",
     "fg_payload",
@@ -53,6 +58,7 @@ __all__ = [
     "occupancy_payload",
     "pack",
     "payload_of",
+    "radio_payload",
     "reading_reason_code",
     "rss_payload",
     "split_rss_values",

@@ -1,7 +1,8 @@
 """The one module that owns rgbw's Zenoh key expressions (``docs/protocol.md``).
 
 Inputs:  ``rgbw/<site>/cam/<camera>/fg`` and ``rgbw/<site>/rss/<device>``.
-Outputs: ``rgbw/<site>/occupancy``, ``rgbw/<site>/identity/<device>``, the queryables under
+Outputs: ``rgbw/<site>/occupancy``, ``rgbw/<site>/identity/<device>``,
+``rgbw/<site>/radio/<device>``, the queryables under
 ``rgbw/<site>/state/…`` and ``rgbw/<site>/status/<role>/<id>``, and the liveliness tokens
 ``rgbw/<site>/alive/<role>/<id>``.
 """
@@ -81,6 +82,16 @@ def identity(site: str, device: str) -> str:
     return f"{_site(site)}/identity/{check_chunk(device, 'device')}"
 
 
+def radio(site: str, device: str) -> str:
+    """A device's W-only position, from its rings alone (``docs/protocol.md``)."""
+    return f"{_site(site)}/radio/{check_chunk(device, 'device')}"
+
+
+def outputs_all(site: str) -> tuple[str, str, str]:
+    """The key expressions of every output rgbw-serve publishes (``rgbw record --outputs``)."""
+    return occupancy(site), f"{_site(site)}/identity/*", f"{_site(site)}/radio/*"
+
+
 def state_occupancy(site: str) -> str:
     return f"{_site(site)}/state/occupancy"
 
@@ -88,6 +99,11 @@ def state_occupancy(site: str) -> str:
 def state_identity(site: str, device: str = "*") -> str:
     dev = device if device == "*" else check_chunk(device, "device")
     return f"{_site(site)}/state/identity/{dev}"
+
+
+def state_radio(site: str, device: str = "*") -> str:
+    dev = device if device == "*" else check_chunk(device, "device")
+    return f"{_site(site)}/state/radio/{dev}"
 
 
 def status(site: str, role: str, ident: str) -> str:
@@ -125,8 +141,9 @@ def parse_input(key: str) -> ParsedKey:
 
 
 def is_output(key: str) -> bool:
-    """Whether ``key`` is one of rgbw-serve's published outputs (occupancy or identity)."""
+    """Whether ``key`` is one of rgbw-serve's published outputs (occupancy, identity or
+    radio)."""
     parts = str(key).split("/")
     return (len(parts) == 3 and parts[0] == ROOT and parts[2] == "occupancy") or (
-        len(parts) == 4 and parts[0] == ROOT and parts[2] == "identity"
+        len(parts) == 4 and parts[0] == ROOT and parts[2] in ("identity", "radio")
     )

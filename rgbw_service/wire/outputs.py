@@ -1,6 +1,7 @@
 """The output payloads of ``rgbw-serve`` (docs/protocol.md, "Outputs"): occupancy and identity
-maps and the people in them. Re-exported by :mod:`.codec`, the module that owns the wire
-payloads; decoders raise :class:`PayloadError` naming the field."""
+maps and the people in them, and the devices' W-only positions (radio). Re-exported by
+:mod:`.codec`, the module that owns the wire payloads; decoders raise :class:`PayloadError`
+naming the field."""
 
 from __future__ import annotations
 
@@ -169,3 +170,50 @@ def decode_identity(payload: Any) -> tuple[int, int, PersonOut]:
         int_field(p, "published"),
         _person(p, "identity", device_required=True),
     )
+
+
+@dataclass(frozen=True)
+class RadioOut:
+    """A device's W-only position, from its rings alone (no camera): the centre of mass of the
+    intersection of its ``rings`` clean antennas' rings (the paper's wᵢ, §5.1), ``x``, ``y`` in
+    metres, and ``error_m`` the radius in metres that holds the device with 95 % probability."""
+
+    device: str
+    x: float
+    y: float
+    error_m: float
+    rings: int
+
+
+def radio_payload(t: int, published: int, r: RadioOut) -> dict[str, Any]:
+    """``rgbw/<site>/radio/<device>``: ``{"t", "published", "device", "x", "y", "error_m",
+    "rings"}``."""
+    return {
+        "t": int(t),
+        "published": int(published),
+        "device": check_chunk(r.device, "device"),
+        "x": float(r.x),
+        "y": float(r.y),
+        "error_m": float(r.error_m),
+        "rings": int(r.rings),
+    }
+
+
+def decode_radio(payload: Any) -> tuple[int, int, RadioOut]:
+    """Decode a radio payload into ``(t, published, radio)``."""
+    p = as_map(payload)
+    t, published = int_field(p, "t"), int_field(p, "published")
+    if "device" not in p:
+        raise PayloadError("radio.device: field required")
+    try:
+        rings = int_field(p, "rings", lo=2, hi=1 << 16)
+    except PayloadError as exc:
+        raise PayloadError(f"radio.{exc}") from None
+    out = RadioOut(
+        device=check_chunk(p["device"], "radio.device"),
+        x=number(p, "x", "radio"),
+        y=number(p, "y", "radio"),
+        error_m=number(p, "error_m", "radio"),
+        rings=rings,
+    )
+    return t, published, out
