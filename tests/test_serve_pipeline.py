@@ -228,3 +228,25 @@ def test_serve_cli_passes_the_identity_ttl(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="--identity-ttl-s: expected a positive time, got -1 s"):
         bad = build_parser().parse_args([*base, "--identity-ttl-s", "-1"])
         build_service(bad, MemoryPublisher())
+
+
+def test_serve_cli_isolated_first_reaches_the_tracker(tmp_path: Path) -> None:
+    """``rgbw serve --isolated-first`` sets the live tracker's associator (off by default, as
+    in ``LOCALIZER_TRACKING``); without tracking there is no tracker to set: refused."""
+    import pytest
+
+    from rgbw_service.cli.main import build_parser
+    from rgbw_service.cli.serve import build_service
+    from rgbw_service.errors import InputError
+    from rgbw_service.serve.engine import TrackingEngine
+
+    golden = Path(__file__).parent / "data" / "golden_scene"
+    base = ["serve", "--site", str(golden / "recording"), "--model", str(golden / "model.json")]
+    base += ["--method", "ring-only", "--no-warm-up", "--no-self-calibration"]
+    for flags, want in (([], False), (["--isolated-first"], True)):
+        engine = build_service(build_parser().parse_args([*base, *flags]), MemoryPublisher()).engine
+        assert isinstance(engine, TrackingEngine) and engine.tracking.isolated_first is want
+        assert engine.pipeline.tracker.associator.isolated_first is want  # type: ignore[attr-defined]
+    with pytest.raises(InputError, match="--isolated-first: a tracker option"):
+        bad = build_parser().parse_args([*base, "--identity", "none", "--isolated-first"])
+        build_service(bad, MemoryPublisher())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
 import logging
 import math
@@ -13,12 +14,18 @@ import tempfile
 import threading
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rgbw_service.cli.signals import stop_on_signals
 from rgbw_service.errors import InputError, RgbwError, SiteError, error_lines
 from rgbw_service.methods import registry
-from rgbw_service.serve.engine import TrackingEngine, build_engine, model_swapper, warm_up
+from rgbw_service.serve.engine import (
+    LocalizerEngine,
+    TrackingEngine,
+    build_engine,
+    model_swapper,
+    warm_up,
+)
 from rgbw_service.serve.node import ROLE, ServeNode
 from rgbw_service.serve.selfcal import SelfCalibration
 from rgbw_service.serve.service import DEFAULT_IDENTITY_TTL_MS, Service
@@ -34,6 +41,9 @@ from rgbw_service.transport.zenoh_config import (
     open_session,
     settings_from_args,
 )
+
+if TYPE_CHECKING:
+    from rgbw_service.track.pipeline import TrackerConfig
 
 log = logging.getLogger("rgbw.serve")
 
@@ -52,6 +62,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="device identity method on top of tracking (default temporal with --model, none "
         "without; none: detections only)",
+    )
+    p.add_argument(
+        "--isolated-first",
+        action="store_true",
+        help="the tracker serves the confirmed tracks with no confirmed neighbour within its "
+        "gate before the others (fewer tracks per person on a sparse site; docs/tracking.md)",
     )
     p.add_argument(
         "--no-self-calibration",
@@ -131,6 +147,11 @@ def check_arguments(args: argparse.Namespace) -> Site:
         )
     if args.identity is None:  # the default: identity wherever a model makes it possible
         args.identity = "temporal" if args.model is not None else "none"
+    if getattr(args, "isolated_first", False) and args.identity == "none":
+        raise InputError(
+            "--isolated-first: a tracker option, and rgbw-serve tracks only with --model and "
+            "an --identity other than none"
+        )
     if args.state_dir is not None and not (
         args.self_calibration and args.model is not None and args.identity != "none"
     ):
@@ -156,13 +177,30 @@ def check_arguments(args: argparse.Namespace) -> Site:
     return site
 
 
+def tracking_of(args: argparse.Namespace) -> TrackerConfig:
+    """The tracker's parameters the flags ask for: ``LOCALIZER_TRACKING``, with
+    ``isolated_first`` from ``--isolated-first``."""
+    from rgbw_service.track.pipeline import LOCALIZER_TRACKING
+
+    return dataclasses.replace(
+        LOCALIZER_TRACKING, isolated_first=bool(getattr(args, "isolated_first", False))
+    )
+
+
 def build_service(args: argparse.Namespace, publisher: Any) -> Service:
     site = check_arguments(args)
     identity = None if args.identity == "none" else args.identity
-    engine = build_engine(site, method=args.method, model=args.model, identity=identity)
+    tracking = tracking_of(args)
+
+    def engine_of() -> LocalizerEngine | TrackingEngine:
+        return build_engine(
+            site, method=args.method, model=args.model, identity=identity, tracking=tracking
+        )
+
+    engine = engine_of()
     if getattr(args, "warm_up", True):
         spent = warm_up(
-            lambda: build_engine(site, method=args.method, model=args.model, identity=identity),
+            engine_of,
             site,
             camera=args.camera,
         )

@@ -24,6 +24,7 @@ from rgbw_service.wire.codec import PersonOut, RadioOut
 
 if TYPE_CHECKING:
     from rgbw_service.radio.pipeline import WPipeline
+    from rgbw_service.track.pipeline import TrackerConfig
 
 log = logging.getLogger(__name__)
 
@@ -97,10 +98,18 @@ class TrackingEngine:
     w : the W source of the identity pipeline (a :class:`SharedW` around a ``WPipeline``)
     method : the identity method, ``"temporal"`` (ours, default), ``"hungarian"`` or
         ``"greedy"``
+    tracking : the tracker's parameters (default ``LOCALIZER_TRACKING``, those for a real
+        localizer's detections; ``rgbw-serve --isolated-first`` changes one)
     """
 
     def __init__(
-        self, site: Site, localizer: Localizer, w: SharedW, *, method: str = "temporal"
+        self,
+        site: Site,
+        localizer: Localizer,
+        w: SharedW,
+        *,
+        method: str = "temporal",
+        tracking: TrackerConfig | None = None,
     ) -> None:
         from rgbw_service.track.pipeline import (
             LOCALIZER_IDENTITY,
@@ -111,6 +120,7 @@ class TrackingEngine:
         self.localizer = localizer
         self.w = w
         self.method = method
+        self.tracking = LOCALIZER_TRACKING if tracking is None else tracking
 
         def pipeline() -> IdentityPipeline:
             # live detections come from a real localizer: its tracker and identity parameters
@@ -119,7 +129,7 @@ class TrackingEngine:
                 site,
                 w,
                 methods=(method,),  # type: ignore[arg-type]
-                tracker=LOCALIZER_TRACKING.build(),
+                tracker=self.tracking.build(),
                 params=LOCALIZER_IDENTITY,
             )
 
@@ -257,6 +267,7 @@ def build_engine(
     method: str,
     model: Path | None,
     identity: str | None = "temporal",
+    tracking: TrackerConfig | None = None,
 ) -> LocalizerEngine | TrackingEngine:
     """The engine ``rgbw-serve`` runs: the localization ``method`` and, when a radio model is
     given and ``identity`` is not None, tracking and device identity on top.
@@ -273,7 +284,9 @@ def build_engine(
         return LocalizerEngine(localizer)
     own = _own_full_w(localizer)  # a sparse localizer's own pipeline: no second one to build
     shared = SharedW(own if own is not None else WPipeline(site, load_model(model, site)))
-    return TrackingEngine(site, _sharing_w(localizer, shared), shared, method=identity)
+    return TrackingEngine(
+        site, _sharing_w(localizer, shared), shared, method=identity, tracking=tracking
+    )
 
 
 def model_swapper(
