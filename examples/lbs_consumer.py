@@ -3,11 +3,13 @@
 
 It needs nothing from rgbw: `pip install eclipse-zenoh msgpack`, then
 
-    python lbs_consumer.py --site lab --connect tcp/127.0.0.1:7447 [--seconds 10]
+    python lbs_consumer.py --site lab --connect tcp/127.0.0.1:7447 [--seconds 10] [--radio]
 
 It asks for the current state first (late joiner), then prints every occupancy update and
 every identity update as they arrive, one line each (flushed, so a pipe or a log file gets
-them at once), until --seconds have passed or Ctrl-C.
+them at once), until --seconds have passed or Ctrl-C. With --radio it also prints each
+phone's own W-only position (rgbw/<site>/radio/<device>: one per RSS sample, so many lines
+where many phones are heard).
 
 Zenoh runs subscriber callbacks in its own threads, several at once: here they only hand the
 payload to a queue, and the main thread decodes and prints. Printing from the callbacks
@@ -51,11 +53,19 @@ def identity_line(m: dict[str, Any]) -> str:
     )
 
 
+def radio_line(m: dict[str, Any]) -> str:
+    return (
+        f"{m['device']} by its rings: ({m['x']:.2f}, {m['y']:.2f}) ±{m['error_m']:.1f} m, "
+        f"{m['rings']} rings"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--site", default="lab")
     ap.add_argument("--connect", action="append", default=[])
     ap.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    ap.add_argument("--radio", action="store_true", help="also print the phones' W-only positions")
     args = ap.parse_args()
 
     conf = zenoh.Config()
@@ -91,6 +101,14 @@ def main() -> None:
                 lambda s: inbox.put(("identity", s.payload.to_bytes())),
             ),
         ]
+        if args.radio:
+            subs.append(
+                session.declare_subscriber(
+                    f"rgbw/{args.site}/radio/*",
+                    lambda s: inbox.put(("radio", s.payload.to_bytes())),
+                )
+            )
+        lines = {"occupancy": occupancy_line, "identity": identity_line, "radio": radio_line}
         end = None if args.seconds is None else time.monotonic() + args.seconds
         with contextlib.suppress(KeyboardInterrupt):
             while end is None or time.monotonic() < end:
@@ -100,8 +118,7 @@ def main() -> None:
                 except queue.Empty:
                     continue
                 m = msgpack.unpackb(data, raw=False)
-                line = occupancy_line(m) if kind == "occupancy" else identity_line(m)
-                print(line, flush=True)
+                print(lines[kind](m), flush=True)
         for s in subs:
             s.undeclare()
         time.sleep(0.05)

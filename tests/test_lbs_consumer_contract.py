@@ -518,6 +518,7 @@ LINE = re.compile(
     r"|state: \S+ at \(-?\d+\.\d\d, -?\d+\.\d\d\)"
     r"|t=\d+ \+-?\d+ ms: \d+ people .*"
     r"|\S+: \(-?\d+\.\d\d, -?\d+\.\d\d\) ±\d+\.\d m, track \d+, confidence \d\.\d\d"
+    r"|\S+ by its rings: \(-?\d+\.\d\d, -?\d+\.\d\d\) ±\d+\.\d m, \d+ rings"
 )
 
 
@@ -527,7 +528,7 @@ def test_example_consumer_prints_every_update_whole_and_at_once(
     """Its lines reach a pipe as they come (not when it exits), none garbled: Zenoh runs the
     callbacks of its two subscribers in several threads at once."""
     d, _ = served
-    args = [str(EXAMPLE), "--site", SITE, "--connect", f"tcp/127.0.0.1:{d.port}"]
+    args = [str(EXAMPLE), "--site", SITE, "--connect", f"tcp/127.0.0.1:{d.port}", "--radio"]
     # Ctrl-C must raise KeyboardInterrupt in the example even when this suite runs in the
     # background of a non-interactive shell, whose jobs (and their children) ignore SIGINT:
     # Python then leaves SIGINT ignored at start-up, and the example would never stop
@@ -556,7 +557,7 @@ def test_example_consumer_prints_every_update_whole_and_at_once(
         remote = zenoh.Locality.REMOTE  # not the subscribers of this test's own session
         probes = [
             d.session.declare_publisher(k, allowed_destination=remote)
-            for k in (keys.occupancy(SITE), keys.identity(SITE, "probe"))
+            for k in (keys.occupancy(SITE), keys.identity(SITE, "probe"), keys.radio(SITE, "p"))
         ]
         try:
             _until(
@@ -566,8 +567,10 @@ def test_example_consumer_prints_every_update_whole_and_at_once(
             for p in probes:
                 p.undeclare()  # type: ignore[no-untyped-call]
         rec = _scene(tmp_path, frames=45)
+        n_radio = len(d.radio)
         occ, ident = d.feed(rec, offset_ms=d.last_t + 60_000 - _frame_times(rec)[0], speed=8.0)
-        want_occ, want = len(occ), len(occ) + len(ident)
+        radio = len(d.radio) - n_radio
+        want_occ, want = len(occ), len(occ) + len(ident) + radio
 
         def live() -> int:
             return sum(not x.startswith(b"state: ") for x in got)
@@ -593,6 +596,7 @@ def test_example_consumer_prints_every_update_whole_and_at_once(
     bad = [x for x in text if not LINE.fullmatch(x)]
     assert not bad, bad[:3]
     assert sum(x.startswith("t=") for x in text) == want_occ
+    assert sum(" by its rings: " in x for x in text) == radio > 0
 
 
 # -- separate daemons --------------------------------------------------------------------------
