@@ -232,6 +232,8 @@ def test_localizer_more_devices_than_detections() -> None:
     "2 of these 12 scenes; noisy truth: tests/test_track_identity.py)",
 )
 def test_localizer_leave_and_reenter_keeps_the_public_id() -> None:
+    # LocalizerScene's relinker takes 0.5; with the pipeline's RELINK_CONFIDENCE 0.99 these 12
+    # scenes keep the id in none (session 14): the calibrated confidence rarely gets there
     kept = 0
     for seed in range(17, 29):
         sc = LocalizerScene(2, seed=seed)
