@@ -140,3 +140,25 @@ def test_the_service_publishes_radio_keeps_its_state_and_forgets_it() -> None:
     assert "mac-60" in kept and "mac-1" not in kept and len(kept) <= 31
     assert len(svc._state_radio) <= 31 + 10  # swept every 10 s of frame time
     assert [k for k, _ in svc.state_radio("mac-60")] == [keys.state_radio(site.site, "mac-60")]
+
+
+def test_no_radio_publishes_none_and_keeps_no_state() -> None:
+    """``rgbw-serve --no-radio``: where many phones are heard and nobody reads their W-only
+    positions, the daemon does not send one payload per RSS sample."""
+    from rgbw_service.cli.main import build_parser
+    from rgbw_service.cli.serve import build_service
+
+    base = ["serve", "--site", str(GOLDEN / "recording"), "--model", str(GOLDEN / "model.json")]
+    base += ["--method", "ring-only", "--no-warm-up", "--no-self-calibration"]
+    assert build_service(build_parser().parse_args(base), MemoryPublisher()).radio
+    pub = MemoryPublisher()
+    svc = build_service(build_parser().parse_args([*base, "--no-radio"]), pub)
+    assert not svc.radio
+    site, engine = svc.site, svc.engine
+    cam, mask = _frames(site)
+    sample = RssSample(T - 10, "p", dict.fromkeys(site.antenna_ids, -60.0))
+    svc.slot.put(FrameBundle(T, cam.id, mask, (sample,)))
+    assert svc.compute_step(timeout=0)
+    assert isinstance(engine, TrackingEngine) and engine.radio_positions()  # it had one
+    assert not [k for k, _ in pub.sent if "/radio/" in k] and svc.state_radio() == []
+    assert [k for k, _ in pub.sent] == [keys.occupancy(site.site)]

@@ -107,6 +107,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the state/identity queryable keeps a device this long after its last update, s "
         f"(default {DEFAULT_IDENTITY_TTL_MS // 1000})",
     )
+    p.add_argument(
+        "--no-radio",
+        dest="radio",
+        action="store_false",
+        help="do not publish the phones' W-only positions (rgbw/<site>/radio/<device>, one per "
+        "RSS sample)",
+    )
     p.add_argument("--id", dest="ident", default=None, help="daemon id (default: host-pid)")
     p.add_argument(
         "--no-warm-up",
@@ -222,6 +229,7 @@ def build_service(args: argparse.Namespace, publisher: Any) -> Service:
         skew_ms=args.skew_ms,
         selfcal=selfcal,
         identity_ttl_ms=round(1000 * args.identity_ttl_s),
+        radio=getattr(args, "radio", True),
     )
 
 

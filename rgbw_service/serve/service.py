@@ -95,6 +95,8 @@ class Service:
         ``clock_ms`` at the query against the update's ``published`` time; entries older by
         the same clock are also removed (checked every 10 s of frame time) so that memory
         stays bounded when phones change their addresses
+    radio : publish the engine's W-only positions (``rgbw/<site>/radio/<device>``; off:
+        ``rgbw-serve --no-radio``, where many phones are heard and nobody reads them)
     """
 
     def __init__(
@@ -112,6 +114,7 @@ class Service:
         on_output: Callable[[FrameBundle, list[PersonOut], int], None] | None = None,
         selfcal: SelfCalibration | None = None,
         identity_ttl_ms: int = DEFAULT_IDENTITY_TTL_MS,
+        radio: bool = True,
     ) -> None:
         if identity_ttl_ms <= 0:
             raise InputError(
@@ -124,6 +127,7 @@ class Service:
         self.clock_ms = clock_ms
         self.on_output = on_output
         self.selfcal = selfcal
+        self.radio = bool(radio)
         self.fuser = Fuser(
             window_ms=window_ms,
             wait_ms=wait_ms,
@@ -247,7 +251,7 @@ class Service:
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
             people = self.engine.process(frame)
-            radio_of = getattr(self.engine, "radio_positions", None)
+            radio_of = getattr(self.engine, "radio_positions", None) if self.radio else None
             radio: list[RadioOut] = radio_of() if callable(radio_of) else []
         except Exception as exc:  # one bad frame must not stop the service
             self._inc("engine_errors", 1)
