@@ -1,29 +1,20 @@
 """``bench/lookahead_beam.py``, the look-ahead measurement of docs/tracking.md: its beam of
-width 1 is the tracker itself, and a wider beam keeps two people through a crossing where the
-frame-by-frame assignment swaps them."""
+width 1 is the tracker itself, and the alternatives it weighs are the gate-allowed swaps
+between confirmed tracks."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+from bench_scripts import load_script
 from track_fakes import FPS, Walkers, noisy_detections
 
 from rgbw_service.track.pipeline import CLEAN_TRACKING
 
-BENCH = Path(__file__).resolve().parents[1] / "bench" / "lookahead_beam.py"
-
 
 def _load() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("lookahead_beam", BENCH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["lookahead_beam"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_script("lookahead_beam")
 
 
 def _frames(seed: int) -> list[tuple[int, np.ndarray]]:

@@ -2,21 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
 from types import ModuleType
 
-BENCH = Path(__file__).resolve().parents[1] / "bench" / "bridge_load.py"
+from bench_scripts import load_script
 
 
 def load_bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bridge_load", BENCH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bridge_load"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_script("bridge_load")
 
 
 def test_nothing_is_lost_between_http_and_zenoh() -> None:

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from rgbw_service.methods.base import Localizer
+from rgbw_service.radio.wdata import POSITION_RADIUS_M
 from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import FrameBundle
 from rgbw_service.wire.codec import PersonOut, RadioOut
@@ -199,8 +200,6 @@ class TrackingEngine:
 
 def _radio_of(fw: Any, fresh: Sequence[str]) -> list[RadioOut]:
     """Each fresh device's W-only position: the centre of mass of its rings' intersection."""
-    from rgbw_service.radio.wdata import POSITION_RADIUS_M
-
     new = set(fresh)
     return [
         RadioOut(

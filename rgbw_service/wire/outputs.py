@@ -127,7 +127,9 @@ def _person(p: Any, where: str, *, device_required: bool = False) -> PersonOut:
     )
 
 
-def _more_devices(p: Mapping[str, Any], device: str | None, where: str) -> tuple[Any, ...]:
+def _more_devices(
+    p: Mapping[str, Any], device: str | None, where: str
+) -> tuple[tuple[str, float], ...]:
     """The ``devices`` entries other than ``device``, checked (optional: older payloads)."""
     if "devices" not in p:
         return ()
