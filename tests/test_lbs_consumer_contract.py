@@ -31,6 +31,7 @@ import pytest
 import zenoh
 
 from rgbw_service.cli import serve as serve_cli
+from rgbw_service.radio.position_radius import DEFAULT_RADIUS_M
 from rgbw_service.recording import Recording, RecordingWriter
 from rgbw_service.serve.replay import replay
 from rgbw_service.transport import ZenohPublisher, build_config, free_port, loopback_settings
@@ -411,7 +412,7 @@ def test_radio_gives_each_new_sample_s_w_only_position(served: tuple[Daemon, Run
         assert type(m["x"]) is float and type(m["y"]) is float
         assert GROUND.x_min - 3 <= m["x"] <= GROUND.x_max + 3, m
         assert GROUND.y_min - 3 <= m["y"] <= GROUND.y_max + 3, m
-        assert m["error_m"] == 2.2 and type(m["rings"]) is int and m["rings"] >= 2
+        assert m["error_m"] == DEFAULT_RADIUS_M and type(m["rings"]) is int and m["rings"] >= 2
         assert m["published"] == frames[m["t"]]  # sent with that frame's occupancy
         heard.setdefault(m["device"], []).append(m["t"])
     samples: dict[str, list[int]] = {}

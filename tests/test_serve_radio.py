@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rgbw_service.errors import PayloadError
-from rgbw_service.radio.wdata import POSITION_RADIUS_M
+from rgbw_service.radio.position_radius import DEFAULT_RADIUS_M
 from rgbw_service.recording.reader import Recording
 from rgbw_service.serve.engine import LocalizerEngine, TrackingEngine, build_engine
 from rgbw_service.serve.service import Service
@@ -88,7 +88,7 @@ def test_the_engine_gives_one_position_per_new_sample() -> None:
     [dw] = engine.w.last.devices  # the very W the identity pipeline read
     assert dw.position is not None
     assert (r.device, r.x, r.y) == ("p", dw.position[0], dw.position[1])
-    assert (r.error_m, r.rings) == (POSITION_RADIUS_M, len(dw.rings)) and r.rings >= 2
+    assert (r.error_m, r.rings) == (DEFAULT_RADIUS_M, len(dw.rings)) and r.rings >= 2
     # the same sample still in the next frame's window: not new, no second position
     engine.process(FrameBundle(T + 66, cam.id, mask, (sample,)))
     assert engine.w.last.devices and engine.radio_positions() == []

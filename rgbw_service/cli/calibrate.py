@@ -1,7 +1,8 @@
 """``rgbw calibrate RECORDING -o MODEL``: fit the radio model on a calibration walk (§3, §6.1).
 
 The truth comes from the recording's ``truth.csv``; the model (correction, noise classifiers,
-bound regressors, fingerprints) is written as ``rgbw.radio-model/1`` (``docs/radio.md``).
+bound regressors, fingerprints, the W-only position radius) is written as
+``rgbw.radio-model/2`` (``docs/radio.md``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from rgbw_service.cli.paths import check_out
 from rgbw_service.errors import InputError
 from rgbw_service.radio.model import MIN_SAMPLES, fit_model
 from rgbw_service.radio.params import ModelParams
+from rgbw_service.radio.position_radius import DEFAULT_RADIUS_M
 from rgbw_service.radio.samples import labelled_samples
 from rgbw_service.recording.reader import Recording
 
@@ -50,6 +52,15 @@ def register(sub: Any) -> None:
         help="skip the cross-validated choice of the SVM's C and γ",
     )
     p.add_argument("--seed", type=int, default=0, help="subsampling seed (default 0)")
+    p.add_argument(
+        "--radius-folds",
+        type=int,
+        default=ModelParams.radius_folds,
+        metavar="K",
+        help="measure the W-only position radius (the radio payload's error_m) by K-fold over "
+        f"time blocks of the walk, K more fits; 0: not measured, the model then says "
+        f"{DEFAULT_RADIUS_M:g} m (default {ModelParams.radius_folds})",
+    )
     p.set_defaults(func=run)
 
 
@@ -62,6 +73,10 @@ def check_args(args: argparse.Namespace) -> None:
         raise InputError(f"--window-ms: expected a positive number of ms, got {args.window_ms}")
     if args.seed < 0:
         raise InputError(f"--seed: expected an integer ≥ 0, got {args.seed}")
+    if args.radius_folds < 0 or args.radius_folds == 1:
+        raise InputError(
+            f"--radius-folds: expected 0 (not measured) or an integer ≥ 2, got {args.radius_folds}"
+        )
     check_out(args.output, force=args.force, flag="--output", what="a model file")
 
 
@@ -85,15 +100,21 @@ def run(args: argparse.Namespace) -> int:
             "simulate --calibration makes one)"
         )
     params = ModelParams(
-        lags=args.lags, window_ms=args.window_ms, svc_grid=args.grid, seed=args.seed
+        lags=args.lags,
+        window_ms=args.window_ms,
+        svc_grid=args.grid,
+        seed=args.seed,
+        radius_folds=args.radius_folds,
     )
     # The fit is the long part (the SVMs' grid search) and reports no steps: say what runs.
     tty = sys.stderr.isatty()
     if tty:
         grid = ", choosing the SVMs' C and γ" if args.grid else ""
+        folds = args.radius_folds
+        radius = f", then {folds} more for the W-only position radius" if folds else ""
         print(
             f"calibrate: fitting {len(rec.site.antennas)} antennas on {len(samples)} samples"
-            f"{grid} ...",
+            f"{grid}{radius} ...",
             end="",
             file=sys.stderr,
             flush=True,
@@ -111,6 +132,17 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"  {a}: a={model.a_[j]:.4g} b={model.b_[j]:.4g} "
             f"noise share={model.info_['noise_share'][j]:.2f}"
+        )
+    pr = model.position_radius_
+    if pr is not None:
+        print(
+            f"  W-only position radius: {pr.m:.2f} m holds {pr.quantile:.0%} of {pr.samples} "
+            f"positions not fitted on ({pr.folds} folds; median error {pr.median_m:.2f} m)"
+        )
+    else:
+        why = "--radius-folds 0" if not args.radius_folds else "too few samples for the folds"
+        print(
+            f"  W-only position radius: not measured ({why}); the model says {DEFAULT_RADIUS_M:g} m"
         )
     print_left_out(counters)
     return 0

@@ -33,6 +33,7 @@ from rgbw_service.radio.features import temporal_features
 from rgbw_service.radio.fingerprint import reference_points
 from rgbw_service.radio.params import NOISE_LABEL_M, ModelParams
 from rgbw_service.radio.pathloss import closed_form_radius
+from rgbw_service.radio.position_radius import PositionRadius, measure_position_radius
 from rgbw_service.radio.rbf import RbfMachine, fit_classifier, fit_regressor
 from rgbw_service.radio.samples import LabelledSamples, device_sequences
 from rgbw_service.site.model import Site
@@ -87,6 +88,7 @@ class RadioModel(BaseEstimator):  # type: ignore[misc]  # sklearn ships no type 
     ref_xy_: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), init=False, repr=False)
     ref_rss_: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), init=False, repr=False)
     info_: dict[str, Any] = field(default_factory=dict, init=False, repr=False)
+    position_radius_: PositionRadius | None = field(default=None, init=False, repr=False)
 
     # -- identity -----------------------------------------------------------------------------
     def __sklearn_is_fitted__(self) -> bool:
@@ -299,9 +301,12 @@ class RadioModel(BaseEstimator):  # type: ignore[misc]  # sklearn ships no type 
             "devices": len(set(samples.device)),
             "noise_share": [float(np.mean(labels[np.isfinite(rh[:, j]), j])) for j in range(alpha)],
         }
+        self.position_radius_ = None
+        if p.radius_folds:  # K more fits: the positions' errors on samples not fitted on
+            self.position_radius_ = measure_position_radius(site, samples, p, folds=p.radius_folds)
 
     def save(self, path: str | Path) -> None:
-        """Write the model file (msgpack layout ``rgbw.radio-model/1``, ``docs/radio.md``)."""
+        """Write the model file (msgpack layout ``rgbw.radio-model/2``, ``docs/radio.md``)."""
         from rgbw_service.radio.modelfile import save_model
 
         save_model(self, path)

@@ -1,16 +1,19 @@
-"""The radio model file, ``rgbw.radio-model/1``: one msgpack map, no pickles (docs/radio.md).
+"""The radio model file, ``rgbw.radio-model/2``: one msgpack map, no pickles (docs/radio.md).
+
+Version 2 added ``params.radius_folds`` and ``position_radius``; version 1 files are still read
+(with ``radius_folds`` 0 and no radius).
 
 Layout (arrays are ``{"dtype": "<f8", "shape": [...], "data": bin}``, see :mod:`.arrays`; a
 *machine* is ``{"mean", "scale", "support", "coef": array, "intercept", "gamma": float}``,
 see :mod:`.rbf`)::
 
-    schema            "rgbw.radio-model/1"
+    schema            "rgbw.radio-model/2"
     site              site id the model was fitted for
     site_fingerprint  Site.fingerprint() of that site (geometry digest)
     antennas          [antenna id, ...]   — the column order of every per-antenna array
     params            {lags, correction_fit, window_ms, noise_m, quantiles, bound_k,
                        min_half_width_m, svc_c, svc_gamma, svc_balanced, svc_grid, svr_c,
-                       max_train, folds, fingerprint_cell_m, seed}
+                       max_train, folds, fingerprint_cell_m, seed, radius_folds}
     rss0, beta        array (α,)          — Eq. 3 constants of the site at fitting time
     a, b              array (α,)          — power-regression coefficients (§3.1)
     fill              array (α,)          — stand-in radius of a missing reading (Eq. 4)
@@ -19,6 +22,8 @@ see :mod:`.rbf`)::
     bounds            {"none"|"current"|"temporal": [[lo machine, hi machine] × α]}
     fingerprints      {"xy": array (m, 2), "rss": array (m, α), NaN stored as -999}
     info              {samples, devices, noise_share: [float × α]}
+    position_radius   {m, quantile, samples, folds, median_m} or nil — the W-only position
+                      radius (:mod:`.position_radius`; nil: not measured)
 """
 
 from __future__ import annotations
@@ -34,11 +39,14 @@ from rgbw_service.errors import ModelError
 from rgbw_service.radio.arrays import field, pack_array, unpack_array
 from rgbw_service.radio.model import NOISE_MODES, RadioModel
 from rgbw_service.radio.params import ModelParams
+from rgbw_service.radio.position_radius import PositionRadius
 from rgbw_service.radio.rbf import RbfMachine
 from rgbw_service.recording.writer import reason, write_atomically
 from rgbw_service.site.model import Site
 
-SCHEMA = "rgbw.radio-model/1"
+SCHEMA = "rgbw.radio-model/2"
+SCHEMA_V1 = "rgbw.radio-model/1"
+"""Still read: no ``radius_folds`` in its params, no ``position_radius``."""
 _NAN_RSS = -999.0  # stands for "not heard" in fingerprint RSS (arrays must be finite)
 MAX_FILE_BYTES = 200 * 1024 * 1024
 
@@ -68,6 +76,7 @@ def model_payload(model: RadioModel) -> dict[str, Any]:
             "folds": p.folds,
             "fingerprint_cell_m": p.fingerprint_cell_m,
             "seed": p.seed,
+            "radius_folds": p.radius_folds,
         },
         "rss0": pack_array(model.rss0_),
         "beta": pack_array(model.beta_),
@@ -84,7 +93,45 @@ def model_payload(model: RadioModel) -> dict[str, Any]:
             "rss": pack_array(np.where(np.isfinite(model.ref_rss_), model.ref_rss_, _NAN_RSS)),
         },
         "info": dict(model.info_),
+        "position_radius": _radius_payload(model.position_radius_),
     }
+
+
+def _radius_payload(pr: PositionRadius | None) -> dict[str, Any] | None:
+    if pr is None:
+        return None
+    return {
+        "m": pr.m,
+        "quantile": pr.quantile,
+        "samples": pr.samples,
+        "folds": pr.folds,
+        "median_m": pr.median_m,
+    }
+
+
+def _radius(data: Any, where: str) -> PositionRadius | None:
+    if data is None:
+        return None
+    if not isinstance(data, dict):
+        raise ModelError(f"{where}: expected a map or nil, got {type(data).__name__}")
+    floats = {k: float(field(data, k, where, float)) for k in ("m", "quantile", "median_m")}
+    ints = {k: int(field(data, k, where, int)) for k in ("samples", "folds")}
+    if not all(math.isfinite(v) for v in floats.values()) or floats["m"] <= 0:
+        raise ModelError(f"{where}.m: expected a positive radius, metres, got {floats['m']}")
+    if not 0 < floats["quantile"] < 1:
+        raise ModelError(f"{where}.quantile: expected a share in (0, 1), got {floats['quantile']}")
+    if ints["samples"] < 1 or ints["folds"] < 2:
+        raise ModelError(
+            f"{where}: expected samples ≥ 1 and folds ≥ 2, got {ints['samples']} and "
+            f"{ints['folds']}"
+        )
+    return PositionRadius(
+        m=floats["m"],
+        quantile=floats["quantile"],
+        samples=ints["samples"],
+        folds=ints["folds"],
+        median_m=floats["median_m"],
+    )
 
 
 def save_model(model: RadioModel, path: str | Path) -> None:
@@ -102,7 +149,7 @@ def save_model(model: RadioModel, path: str | Path) -> None:
         ) from None
 
 
-def _params(data: Any) -> ModelParams:
+def _params(data: Any, *, v1: bool) -> ModelParams:
     w = "params"
     q = field(data, "quantiles", w, list)
     if len(q) != 2 or not all(isinstance(v, int | float) for v in q):
@@ -110,6 +157,7 @@ def _params(data: Any) -> ModelParams:
     ints = ("lags", "window_ms", "bound_k", "max_train", "folds", "seed")
     floats = ("noise_m", "min_half_width_m", "svc_c", "svc_gamma", "svr_c", "fingerprint_cell_m")
     kw: dict[str, Any] = {k: int(field(data, k, w, int)) for k in ints}
+    kw["radius_folds"] = 0 if v1 else int(field(data, "radius_folds", w, int))
     kw.update({k: bool(field(data, k, w, bool)) for k in ("svc_balanced", "svc_grid")})
     kw.update({k: float(field(data, k, w, float)) for k in floats})
     fit = field(data, "correction_fit", w, str)
@@ -143,10 +191,12 @@ def parse_model(data: Any, site: Site, *, source: str = "model") -> RadioModel:
     if not isinstance(data, dict):
         raise ModelError(f"{source}: expected a msgpack map, got {type(data).__name__}")
     schema = data.get("schema")
-    if schema != SCHEMA:
+    if schema not in (SCHEMA, SCHEMA_V1):
         raise ModelError(
-            f"{source}: schema: expected {SCHEMA!r}, got {schema!r} (refit with rgbw calibrate)"
+            f"{source}: schema: expected {SCHEMA!r} or {SCHEMA_V1!r}, got {schema!r} (refit with "
+            "rgbw calibrate)"
         )
+    v1 = schema == SCHEMA_V1
     sid = field(data, "site", source, str)
     fp = field(data, "site_fingerprint", source, str)
     if sid != site.site or fp != site.fingerprint():
@@ -158,7 +208,7 @@ def parse_model(data: Any, site: Site, *, source: str = "model") -> RadioModel:
     if tuple(ant) != site.antenna_ids:
         raise ModelError(f"{source}: antennas: expected {list(site.antenna_ids)}, got {ant!r}")
     alpha = len(ant)
-    params = _params(field(data, "params", source, dict))
+    params = _params(field(data, "params", source, dict), v1=v1)
     m = RadioModel(params=params)
     m.site_id_, m.site_fingerprint_, m.antenna_ids_ = sid, fp, tuple(ant)
     vec: dict[str, np.ndarray] = {}
@@ -196,6 +246,10 @@ def parse_model(data: Any, site: Site, *, source: str = "model") -> RadioModel:
     m.ref_rss_ = np.where(rss <= _NAN_RSS + 1.0, np.nan, rss)
     info = data.get("info", {})
     m.info_ = dict(info) if isinstance(info, dict) else {}
+    if not v1:
+        if "position_radius" not in data:
+            raise ModelError(f"{source}.position_radius: field required (a map or nil)")
+        m.position_radius_ = _radius(data["position_radius"], f"{source}.position_radius")
     if not math.isfinite(m.r_max_) or m.r_max_ <= 0:
         raise ModelError(f"{source}.r_max: expected a positive number, got {m.r_max_}")
     return m

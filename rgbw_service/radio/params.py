@@ -35,6 +35,9 @@ class ModelParams:
     folds: int = 3
     fingerprint_cell_m: float = 0.5
     seed: int = 0
+    radius_folds: int = 5
+    """K of the K-fold that measures the W-only position radius at fitting time
+    (:mod:`.position_radius`); 0: not measured (the fit is then K + 1 times quicker)."""
 
     def __post_init__(self) -> None:
         problems = _param_problems(self)
@@ -65,6 +68,10 @@ def _param_problems(p: ModelParams) -> list[str]:
             out.append(f"{name}: expected an integer ≥ {least}, got {v!r}")
     if not integer(p.folds) or p.folds < 2:
         out.append(f"folds: expected an integer ≥ 2, got {p.folds!r}")
+    if not integer(p.radius_folds) or p.radius_folds == 1 or p.radius_folds < 0:
+        out.append(
+            f"radius_folds: expected 0 (not measured) or an integer ≥ 2, got {p.radius_folds!r}"
+        )
     if not integer(p.seed) or p.seed < 0:
         out.append(f"seed: expected an integer ≥ 0, got {p.seed!r}")
     if p.correction_fit not in ("inverse", "forward"):

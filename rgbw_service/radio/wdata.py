@@ -10,16 +10,6 @@ import numpy as np
 
 from rgbw_service.radio.rings import Ring
 
-POSITION_RADIUS_M = 2.2
-"""The radius around a device's W-only position (``DeviceW.position``) that holds the device
-with 95 % probability, metres: published as the radio payload's ``error_m``. Measured on
-simulated indoor scenes: 95th percentile of the error at the devices' new samples 2.20 m on
-the tuning seeds 500–503 (2 and 12 people, 7 473 samples); on the held-out seeds 1000–1002 at
-2, 6 and 12 people 95.2 % of 8 376 samples lie within it (per scene 88.6–100 %, lower at
-12 people), outdoors 98.1 %. The intersection's own size (``error_m`` below) does not
-predict the error (correlation −0.06), so the radius is one number (docs/radio.md, "The W-only
-position")."""
-
 
 @dataclass(frozen=True)
 class DeviceW:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from rgbw_service.methods.base import Localizer
-from rgbw_service.radio.wdata import POSITION_RADIUS_M
+from rgbw_service.radio.position_radius import radius_m
 from rgbw_service.site.model import Site
 from rgbw_service.stream.frames import FrameBundle
 from rgbw_service.wire.codec import PersonOut, RadioOut
@@ -182,7 +182,7 @@ class TrackingEngine:
         self._radio = []
         det = np.asarray(self.localizer.localize(frame), dtype=float).reshape(-1, 2)
         res = self.pipeline.step(frame, det)
-        self._radio = _radio_of(self.w.last, res.fresh)
+        self._radio = _radio_of(self.w.last, res.fresh, radius_m(getattr(self.w.w, "model", None)))
         return [
             PersonOut(
                 x=r.x,
@@ -198,13 +198,12 @@ class TrackingEngine:
         ]
 
 
-def _radio_of(fw: Any, fresh: Sequence[str]) -> list[RadioOut]:
-    """Each fresh device's W-only position: the centre of mass of its rings' intersection."""
+def _radio_of(fw: Any, fresh: Sequence[str], radius: float) -> list[RadioOut]:
+    """Each fresh device's W-only position: the centre of mass of its rings' intersection,
+    with the radio model's W-only position radius (``radio.position_radius``)."""
     new = set(fresh)
     return [
-        RadioOut(
-            o.device, float(o.position[0]), float(o.position[1]), POSITION_RADIUS_M, len(o.rings)
-        )
+        RadioOut(o.device, float(o.position[0]), float(o.position[1]), radius, len(o.rings))
         for o in (fw.devices if fw is not None else ())
         if o.device in new and o.position is not None
     ]
