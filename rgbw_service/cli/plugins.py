@@ -17,6 +17,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "rgbw_service.experiments.radio",
     "rgbw_service.experiments.tracking",
     "rgbw_service.experiments.localization",
+    "rgbw_service.experiments.wradius",
 )
 BENCH_MODULES: tuple[str, ...] = (
     "rgbw_service.bench.serve",

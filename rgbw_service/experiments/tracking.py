@@ -35,8 +35,15 @@ from pathlib import Path
 from typing import Any
 
 from rgbw_service.cli import plugins
-from rgbw_service.errors import InputError
 from rgbw_service.experiments.args import check_distinct, check_plot, check_sim, json_safe
+from rgbw_service.experiments.scenes import TUNING_SEEDS as TUNING_SEEDS
+from rgbw_service.experiments.scenes import (
+    add_per_seed_arguments,
+    calibration_config,
+    crowd_overrides,
+    refuse_tuning_seeds,
+    scene_name,
+)
 from rgbw_service.experiments.table3_pool import (
     add_summary,
     add_within,
@@ -58,21 +65,13 @@ from rgbw_service.track.evaluate import (
     run_recording,
     same_track_runs,
     same_track_summary,
-    split_override,
     with_overrides,
 )
 from rgbw_service.track.metrics import mot_scores
 from rgbw_service.track.pipeline import METHODS
 
-TUNING_SEEDS = frozenset(range(1, 10)) | frozenset(range(500, 504))
-"""Seeds used for tuning: 1–9 (the tracklet model), 500–503 (with real localizers, issue #5)."""
 PERFECT = "perfect_association"
 """The key of the perfect-association diagnostic in ``curve`` (a ceiling, not a method)."""
-
-
-def _calibration(preset: str, seed: int, seconds: float) -> dict[str, Any]:
-    """The simulator config of a calibration walk."""
-    return {"preset": preset, "calibration": True, "seed": seed, "seconds": seconds}
 
 
 def _scene(
@@ -97,7 +96,7 @@ def _model(workdir: Path, seed: int, seconds: float, preset: str) -> Path:
     path = workdir / f"model-{preset}-{seed}.json"
     if not path.exists():
         rec_dir = simulate(
-            SimConfig.model_validate(_calibration(preset, seed, seconds)),
+            SimConfig.model_validate(calibration_config(preset, seed, seconds)),
             workdir / f"calib-{preset}-{seed}",
         )
         rec = Recording(rec_dir)
@@ -105,49 +104,12 @@ def _model(workdir: Path, seed: int, seconds: float, preset: str) -> Path:
     return path
 
 
-def crowd_overrides(preset: str, items: list[str]) -> dict[str, float]:
-    """``--crowd NAME=VALUE`` items as a dict, each checked against the preset's
-    ``CrowdParams`` (the field's name and range); the error names the field."""
-    from pydantic import ValidationError
-
-    from rgbw_service.sim.config import CrowdParams, SimConfig
-
-    fields = sorted(CrowdParams.model_fields)
-    out: dict[str, float] = {}
-    for item in items:
-        name, text = split_override("--crowd", item, fields, out)
-        try:
-            out[name] = float(text)
-        except ValueError:
-            raise InputError(f"--crowd {name}: expected a number, got {text!r}") from None
-    base = SimConfig.model_validate({"preset": preset}).crowd.model_dump()
-    try:
-        CrowdParams.model_validate({**base, **out})
-    except ValidationError as e:
-        err = e.errors()[0]
-        where = ".".join(str(x) for x in err["loc"]) or "crowd"
-        raise InputError(f"--crowd {where}: {err['msg']}") from None
-    return out
-
-
-def _scene_name(
-    preset: str, n: int, seed: int, seconds: float, crowd: dict[str, float], outsiders: int = 0
-) -> str:
-    tag = "".join(f"-{k}{v:g}" for k, v in sorted(crowd.items()))
-    tag += f"-outsiders{outsiders}" if outsiders else ""
-    return f"scene-{preset}-{n}-{seed}-{seconds:g}s{tag}"
-
-
 def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     from rgbw_service.evaluation.crowd import crowd_stats
     from rgbw_service.sim import SimConfig, simulate
 
     # every argument is checked before the first scene is simulated
-    bad = TUNING_SEEDS & set(args.seeds)
-    if bad and not args.allow_tuning_seeds:
-        raise InputError(
-            f"--seeds: {sorted(bad)} were used for tuning; pass --allow-tuning-seeds to use them"
-        )
+    refuse_tuning_seeds(args)
     check_distinct("--people", args.people)
     check_distinct("--seeds", args.seeds)
     check_detector(args.detector)
@@ -168,7 +130,8 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     scene_flags["outsiders"] = "--outsiders"
     for seed in args.seeds:
         check_sim(
-            _calibration(args.preset, args.calib_offset + seed, args.calib_seconds), calib_flags
+            calibration_config(args.preset, args.calib_offset + seed, args.calib_seconds),
+            calib_flags,
         )
         for n in args.people:
             check_sim(_scene(args, n, seed, crowd_block), scene_flags)
@@ -187,7 +150,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         for seed in args.seeds:
             model = _model(workdir, args.calib_offset + seed, args.calib_seconds, args.preset)
             cfg = SimConfig.model_validate(_scene(args, n, seed, crowd_block))
-            rec_dir = workdir / _scene_name(
+            rec_dir = workdir / scene_name(
                 args.preset, n, seed, args.seconds, crowd, args.outsiders
             )
             if not rec_dir.exists():
@@ -287,54 +250,11 @@ def _plot(out: dict[str, Any], path: Path) -> None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--people",
-        type=int,
-        nargs="+",
-        default=[2, 4, 6, 8, 10, 12],
-        help="crowd sizes, one row each (default: 2 4 6 8 10 12)",
-    )
-    p.add_argument(
-        "--seeds",
-        type=int,
-        nargs="+",
-        default=[1000, 1001],
-        help="scene seeds, one scene per seed and crowd size (default: 1000 1001; the tuning "
-        "seeds 1-9 and 500-503 need --allow-tuning-seeds)",
-    )
-    p.add_argument("--seconds", type=float, default=40.0, help="scene length, s (default 40)")
-    p.add_argument(
-        "--preset",
-        choices=("indoor", "outdoor"),
-        default="indoor",
-        help="simulator preset (default: indoor)",
-    )
+    add_per_seed_arguments(p, people=[2, 4, 6, 8, 10, 12], seeds=[1000, 1001])
     p.add_argument(
         "--detector",
         default="cascade",
         help=f"localizer name, {NOISY_TRUTH} or {NOISY_TRUTH}:SD:MISS (truth + N(0, SD²), misses)",
-    )
-    p.add_argument(
-        "--calib-offset",
-        type=int,
-        default=50_000,
-        help="each scene seed S gets its own radio model, fitted on the calibration walk of seed "
-        "S + this offset (default 50000); the other experiments take one --calibration-seed",
-    )
-    p.add_argument(
-        "--calib-seconds",
-        "--calibration-seconds",
-        dest="calib_seconds",
-        type=float,
-        default=120.0,
-        help="length of each seed's calibration walk, s (default 120; --calibration-seconds as "
-        "for the other experiments)",
-    )
-    p.add_argument("--workdir", type=Path, default=None, help="keep recordings here")
-    p.add_argument(
-        "--allow-tuning-seeds",
-        action="store_true",
-        help="accept the seeds the parameters were tuned on (their scores are not held-out)",
     )
     p.add_argument(
         "--perfect-association",
@@ -351,14 +271,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="NAME=VALUE",
         help="override a parameter of temporal (repeatable; e.g. memory_s=5; default: the "
         "detector's, LOCALIZER_IDENTITY or CLEAN_IDENTITY)",
-    )
-    p.add_argument(
-        "--crowd",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a field of the preset's crowd model for the scenes (repeatable; e.g. "
-        "repulse_a=6; see docs/simulator.md)",
     )
     p.add_argument(
         "--outsiders",
