@@ -224,11 +224,16 @@ def test_scoop_is_the_one_sparse_method_without_min_support() -> None:
 
 def test_tracking_defaults_the_doc_states() -> None:
     from rgbw_service.track.output import DeviceRelinker
-    from rgbw_service.track.pipeline import LOCALIZER_TRACKING, RELINK_CONFIDENCE
+    from rgbw_service.track.pipeline import (
+        LOCALIZER_IDENTITY,
+        LOCALIZER_TRACKING,
+        RELINK_CONFIDENCE,
+    )
     from rgbw_service.track.tracklets import TrackletSegmenter
 
     assert (LOCALIZER_TRACKING.q, LOCALIZER_TRACKING.r) == (0.5, 0.35)
     assert RELINK_CONFIDENCE == 0.99 and DeviceRelinker().min_confidence == 0.8
+    assert LOCALIZER_IDENTITY.relink_confidence == 0.8
     seg = TrackletSegmenter()
     assert (seg.relink_ms, seg.rebirth_margin, seg.rebirth_speed) == (30_000, 1.0, 2.0)
 

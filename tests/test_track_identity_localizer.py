@@ -1,9 +1,11 @@
 """The issue's edge cases with a real localizer's error profile and the parameters used for it.
 
-Detections: 0.3 m noise, 25 % misses, one false alarm per frame on average; W-only positions
-1 m off; the tracker and ``temporal`` run with ``LOCALIZER_TRACKING`` / ``LOCALIZER_IDENTITY``
-(the W-position term on). Four people in the 8 × 8 m site: sparse enough for the tracker to
-follow them (in the dense simulated crowds it cannot, see ``docs/tracking.md``).
+Detections: 0.3 m noise, 25 % misses, one false alarm per frame on average (about the
+cascade's at 12 people; the re-entry test also at its 2-person error, ``CASCADE_AT_2``);
+W-only positions 1 m off; the tracker and ``temporal`` run with ``LOCALIZER_TRACKING`` /
+``LOCALIZER_IDENTITY`` (the W-position term on). Four people in the 8 × 8 m site: sparse
+enough for the tracker to follow them (in the dense simulated crowds it cannot, see
+``docs/tracking.md``).
 """
 
 from __future__ import annotations
@@ -15,10 +17,12 @@ import numpy as np
 import pytest
 from track_fakes import ANTENNAS, FPS, Walkers, noisy_detections, observation
 
+from rgbw_service.recording.reader import TruthFrame
 from rgbw_service.track.evaluate import identity_for, tracking_for
 from rgbw_service.track.identity import Observation, TemporalIdentity
 from rgbw_service.track.identity.base import DeviceAssignment
 from rgbw_service.track.identity.temporal import TemporalParams
+from rgbw_service.track.metrics import mot_scores
 from rgbw_service.track.output import DeviceRelinker, person_records
 from rgbw_service.track.pipeline import (
     CLEAN_IDENTITY,
@@ -47,15 +51,31 @@ def test_parameters_follow_the_detector(
     assert LOCALIZER_IDENTITY.position_weight > 0 and CLEAN_IDENTITY.position_weight == 0
 
 
-class LocalizerScene:
-    """Walkers seen through a localizer-like detector; devices report at about 3.5 Hz."""
+CROWD_NOISE = (0.3, 0.25, 1.0)
+"""(sd m, miss share, false alarms per frame): about the cascade's at 12 people."""
+CASCADE_AT_2 = (0.23, 0.17, 0.23)
+"""The cascade's at 2 people, measured on the tuning scenes 500–503 (detections matched to the
+truth within 1 m: error sd 0.23 / 0.25 m per axis, 17.3 % misses, 0.23 false alarms per
+frame; here the false alarms fall anywhere, the cascade's near people)."""
 
-    def __init__(self, n: int, seed: int, tracking: TrackerConfig = LOCALIZER_TRACKING) -> None:
+
+class LocalizerScene:
+    """Walkers seen through a localizer-like detector; devices report at about 3.5 Hz. The
+    relinker is the pipeline's for a localizer (``LOCALIZER_IDENTITY.relink_confidence``)."""
+
+    def __init__(
+        self,
+        n: int,
+        seed: int,
+        tracking: TrackerConfig = LOCALIZER_TRACKING,
+        noise: tuple[float, float, float] = CROWD_NOISE,
+    ) -> None:
         self.w = Walkers(n, seed=seed)
         self.rng = np.random.default_rng(seed + 100)
         self.tracker = tracking.build()
         self.model = TemporalIdentity(ANTENNAS, 5.66, LOCALIZER_IDENTITY)
-        self.relink = DeviceRelinker(min_confidence=0.5)
+        self.relink = DeviceRelinker(min_confidence=LOCALIZER_IDENTITY.relink_confidence)
+        self.noise = noise
         self.k = 0
         self.xy = self.w.xy
         self.tracks: list[TrackState] = []
@@ -71,7 +91,8 @@ class LocalizerScene:
         self.xy = self.w.step()
         show = np.array([visible(i) for i in range(len(self.xy))], dtype=bool)
         t = round(self.k * 1000 / FPS)
-        det = noisy_detections(self.xy[show], self.rng, sd=0.3, miss=0.25, false_alarms=1.0)
+        sd, miss, fa = self.noise
+        det = noisy_detections(self.xy[show], self.rng, sd=sd, miss=miss, false_alarms=fa)
         self.tracks = self.tracker.update(t, det)
         self.model.on_tracklets(self.tracker.events)
         obs = [
@@ -224,6 +245,56 @@ def test_localizer_more_devices_than_detections() -> None:
     assert _share_right(sc, {"d0": 0, "d1": 1}, 3.0, visible=lambda i: i < 2) >= 0.8
 
 
+def _reentry(
+    seed: int, noise: tuple[float, float, float], relink: float | None
+) -> tuple[bool, float]:
+    """Person 0 (device d0) is seen 12 s, out of view 3 s, seen 8 s again: (is d0's last public
+    id after re-entering its last one before, the IDF1 of the published records over the 23 s:
+    public ids against the truth people). ``relink``: another relinker threshold than the
+    pipeline's."""
+    sc = LocalizerScene(2, seed=seed, noise=noise)
+    if relink is not None:
+        sc.relink = DeviceRelinker(min_confidence=relink)
+    carried = {"d0": 0, "d1": 1}
+    frames = []
+
+    def public_of_d0(visible: Callable[[int], bool]) -> int | None:
+        a = sc.step(carried, visible)
+        recs = person_records(sc.tracks, a, sc.relink)  # this frame's tracks
+        seen = np.array([i for i in range(2) if visible(i)], dtype=int)
+        devices = tuple(f"d{i}" for i in seen)
+        frames.append(
+            (TruthFrame(round((sc.k - 1) * 1000 / FPS), seen, sc.xy[seen], devices), recs)
+        )
+        return next((r.track for r in recs if r.device == "d0"), None)
+
+    before = [public_of_d0(lambda i: True) for _ in range(int(12.0 * FPS))]
+    for _ in range(int(3.0 * FPS)):
+        public_of_d0(lambda i: i != 0)  # person 0 leaves the view
+    after = [public_of_d0(lambda i: True) for _ in range(int(8.0 * FPS))]
+    last_before = next((x for x in reversed(before) if x is not None), None)
+    last_after = next((x for x in reversed(after) if x is not None), None)
+    return last_before is not None and last_after == last_before, mot_scores(frames)["idf1"]
+
+
+def _reentries(
+    seeds: range, noise: tuple[float, float, float], relink: float | None = None
+) -> tuple[int, float]:
+    """:func:`_reentry` over ``seeds``: (scenes that kept the id, mean IDF1)."""
+    runs = [_reentry(seed, noise, relink) for seed in seeds]
+    return sum(k for k, _ in runs), float(np.mean([f for _, f in runs]))
+
+
+def test_localizer_reentry_at_the_cascade_s_two_person_error() -> None:
+    """With the cascade's error at 2 people the pipeline's relinker keeps the id through leaving
+    and re-entering in about 40 % of the scenes (0.99, the former threshold: ~2 %) and raises
+    the public ids' IDF1. Seeds 100–119: the threshold was chosen on seeds 17–46."""
+    kept, idf1 = _reentries(range(100, 120), CASCADE_AT_2)
+    kept_99, idf1_99 = _reentries(range(100, 120), CASCADE_AT_2, relink=0.99)
+    # measured: 9 of 20 and IDF1 0.69; at 0.99, 0 of 20 and 0.54
+    assert kept >= 6 and kept_99 <= 2 and idf1 >= idf1_99 + 0.08
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="known limitation: under localizer noise the tracks fragment every few seconds "
@@ -232,21 +303,7 @@ def test_localizer_more_devices_than_detections() -> None:
     "2 of these 12 scenes; noisy truth: tests/test_track_identity.py)",
 )
 def test_localizer_leave_and_reenter_keeps_the_public_id() -> None:
-    # LocalizerScene's relinker takes 0.5; with the pipeline's RELINK_CONFIDENCE 0.99 these 12
-    # scenes keep the id in none (session 14): the calibrated confidence rarely gets there
-    kept = 0
-    for seed in range(17, 29):
-        sc = LocalizerScene(2, seed=seed)
-        carried = {"d0": 0, "d1": 1}
-
-        def public_of_d0(a: dict[str, DeviceAssignment], sc: LocalizerScene = sc) -> int | None:
-            recs = person_records(sc.tracks, a, sc.relink)  # this frame's tracks
-            return next((r.track for r in recs if r.device == "d0"), None)
-
-        before = [public_of_d0(sc.step(carried)) for _ in range(int(12.0 * FPS))]
-        sc.run(carried, 3.0, visible=lambda i: i != 0)  # person 0 leaves the view
-        after = [public_of_d0(sc.step(carried)) for _ in range(int(8.0 * FPS))]
-        last_before = next((x for x in reversed(before) if x is not None), None)
-        last_after = next((x for x in reversed(after) if x is not None), None)
-        kept += int(last_before is not None and last_after == last_before)
+    # at the crowd's noise, in a sparse scene; relinker 0.8 (LOCALIZER_IDENTITY): kept in 2 of
+    # 12 (0.99, before session 15: 0; 0.5: 2)
+    kept, _ = _reentries(range(17, 29), CROWD_NOISE)
     assert kept >= 8

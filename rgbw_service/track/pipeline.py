@@ -110,7 +110,11 @@ CLEAN_IDENTITY = TemporalParams(confidence_temperature=0.125)
 sharpened (T = 1/8, chosen on seeds 500–503 at 12 people for the smallest calibration error):
 untempered it said 0.26 on average where 91 % of the answers were right."""
 LOCALIZER_IDENTITY = TemporalParams(
-    position_weight=3.0, rebirth_penalty=4.0, confidence_temperature=4.0, min_score=-2.0
+    position_weight=3.0,
+    rebirth_penalty=4.0,
+    confidence_temperature=4.0,
+    min_score=-2.0,
+    relink_confidence=0.8,
 )
 """``temporal`` parameters for a real localizer's tracks, which hop between people every
 second or two: the chain evidence is impure, so the device's current W position counts too
@@ -121,12 +125,21 @@ answers were right. A device stays unassigned only when every free track is 2 na
 the average (m₀ = −2; session 13, seeds 500–503, cascade, temporal after 10 s: with m₀ = 0
 it left the device unassigned at 12 % of the pairs at 2 people, against 0.7 % for
 ``hungarian``; 2 / 4 / 6 / 12 people 51.8 / 30.9 / 21.3 / 16.7 % → 58.5 / 34.7 / 22.7 / 16.9 %;
-outsiders put on a person at 12 people 64.6 → 67.0 %)."""
+outsiders put on a person at 12 people 64.6 → 67.0 %).
+A device re-links a new track at 0.8 of this tempered confidence, not 0.99 (session 15): with
+T = 4 the confidence reached 0.99 at 0.04 % of the cascade's anchors, so ``rgbw-serve`` never
+re-linked a track. 0.8 was chosen among 0.6–0.99 on the tuning crowds 500–503 (cascade, 2 and
+12 people: it never fires there, the records are those of 0.99) and on sparse synthetic scenes
+(tests/test_track_identity_localizer.py's, with the cascade's error profile at 2 people;
+seeds 17–46: public IDF1 0.523 → 0.654, the id kept through leaving and re-entering in 12 of
+30 scenes against 2); ``docs/tracking.md``."""
 
 
-RELINK_CONFIDENCE = 0.99
-"""A device passes a dead track's public id to a new track only this sure (calibrated
-confidences; on seeds 500–503 with noisy truth, IDF1 0.974 at 0.99 against 0.970 at 0.8)."""
+RELINK_CONFIDENCE = CLEAN_IDENTITY.relink_confidence
+"""0.99: with clean tracks a device passes a dead track's public id to a new track only this
+sure (calibrated confidences; on seeds 500–503 with noisy truth, IDF1 0.974 at 0.99 against
+0.970 at 0.8). ``LOCALIZER_IDENTITY`` takes 0.8; the pipeline passes the ``temporal``
+parameters' ``relink_confidence``."""
 
 
 class WFrame(Protocol):
@@ -198,7 +211,9 @@ class IdentityPipeline:
         }
         forget = self.temporal.params.forget_ms
         self.relinker = {
-            m: DeviceRelinker(min_confidence=RELINK_CONFIDENCE, forget_ms=forget)
+            m: DeviceRelinker(
+                min_confidence=self.temporal.params.relink_confidence, forget_ms=forget
+            )
             for m in self.methods
         }
         self._last_sample: dict[str, int] = {}

@@ -38,6 +38,9 @@ class TemporalParams:
     forget_ms : a device not heard for this long is forgotten (its row is reused), ms: its
         scores have decayed by e^(−forget_ms/τ) by then; bounds the state when phones change
         their addresses
+    relink_confidence : a device passes its person's public id to a new track
+        (``track.output.DeviceRelinker``) only with at least this confidence; it goes with T,
+        which scales the confidence
     """
 
     prior_offset_sd: float = 0.25
@@ -60,6 +63,7 @@ class TemporalParams:
     position_ms: int = 1500
     confidence_temperature: float = 1.0
     forget_ms: int = 600_000
+    relink_confidence: float = 0.99
 
     def __post_init__(self) -> None:
         """Refuse impossible values (InputError naming the field); NaN never passes. τ and
@@ -75,6 +79,10 @@ class TemporalParams:
             checks.non_negative(name, getattr(self, name), finite=False, unit=" (nats)")
         checks.finite("prior_slope", self.prior_slope)
         checks.finite("min_score", self.min_score, unit=" (nats)")
+        if not (checks.is_real(self.relink_confidence) and 0 < self.relink_confidence <= 1):
+            raise InputError(
+                f"relink_confidence: expected a value in (0, 1], got {self.relink_confidence}"
+            )
         for name in ("outlier", "null_prior"):
             value = getattr(self, name)
             if not (checks.is_real(value) and 0 < value < 1):  # NaN fails
