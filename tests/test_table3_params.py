@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from rgbw_service.errors import InputError
@@ -89,3 +91,43 @@ def test_temperature_scales_the_confidence_but_not_the_answer() -> None:
     assert out[0.25].confidence > out[1.0].confidence > out[4.0].confidence > 0
     with pytest.raises(InputError, match="confidence_temperature"):
         TemporalParams(confidence_temperature=0)
+
+
+def test_platt_calibration_maps_an_assigned_answer_s_posterior_and_track_count() -> None:
+    """``confidence_calibration`` (w₀, w₁, w₂): an assigned answer reports
+    σ(w₀ + w₁ logit P + w₂ ln J); the answers themselves and an unassigned answer's P(∅) are
+    those of the posterior."""
+    import math
+
+    import numpy as np
+    from track_fakes import ANTENNAS, observation
+
+    from rgbw_service.track.identity import TemporalIdentity
+    from rgbw_service.track.identity.temporal import TemporalParams
+    from rgbw_service.track.pipeline import LOCALIZER_IDENTITY
+    from rgbw_service.track.tracker import TrackState
+
+    def track(tid: int, xy: tuple[float, float]) -> TrackState:
+        return TrackState(0, tid, tid, np.array(xy), np.zeros(2), np.eye(2) * 0.01, True, 1, 0.2)
+
+    def run(cal: tuple[float, float, float] | None, n_tracks: int) -> dict[str, Any]:
+        tracks = [track(k, (1.0 + 1.5 * k, 6.0 - 1.2 * k)) for k in range(n_tracks)]
+        rng = np.random.default_rng(0)
+        model = TemporalIdentity(ANTENNAS, 5.66, TemporalParams(confidence_calibration=cal))
+        for k in range(20):
+            model.observe(200 * k, [observation("d", np.array(tracks[1].xy), rng)], tracks)
+        return {"a": model.assign(3800, tracks)["d"], "post": model.posterior("d", tracks)}
+
+    cal = (1.39, 0.49, -0.81)
+    for n_tracks in (2, 5):
+        raw, platt = run(None, n_tracks), run(cal, n_tracks)
+        assert raw["a"].track == platt["a"].track == 1  # the same answer
+        p = raw["post"][1]
+        assert raw["a"].confidence == pytest.approx(p)
+        z = cal[0] + cal[1] * math.log(p / (1 - p)) + cal[2] * math.log(n_tracks)
+        assert platt["a"].confidence == pytest.approx(1 / (1 + math.exp(-z)))
+    assert run((0.0, 1.0, 0.0), 3)["a"].confidence == pytest.approx(run(None, 3)["post"][1])
+    assert LOCALIZER_IDENTITY.confidence_calibration == cal
+    for bad in ((1.0, 2.0), (1.0, float("nan"), 0.0), ("1", 0.0, 0.0), [1.0, 1.0, 0.0]):
+        with pytest.raises(InputError, match="confidence_calibration: expected None or three"):
+            TemporalParams(confidence_calibration=bad)  # type: ignore[arg-type]

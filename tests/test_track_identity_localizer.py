@@ -291,7 +291,7 @@ def test_localizer_reentry_at_the_cascade_s_two_person_error() -> None:
     the public ids' IDF1. Seeds 100–119: the threshold was chosen on seeds 17–46."""
     kept, idf1 = _reentries(range(100, 120), CASCADE_AT_2)
     kept_99, idf1_99 = _reentries(range(100, 120), CASCADE_AT_2, relink=0.99)
-    # measured: 9 of 20 and IDF1 0.69; at 0.99, 0 of 20 and 0.54
+    # measured: 10 of 20 and IDF1 0.70; at 0.99, 0 of 20 and 0.54
     assert kept >= 6 and kept_99 <= 2 and idf1 >= idf1_99 + 0.08
 
 

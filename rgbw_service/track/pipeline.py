@@ -114,6 +114,7 @@ LOCALIZER_IDENTITY = TemporalParams(
     rebirth_penalty=4.0,
     confidence_temperature=4.0,
     min_score=-2.0,
+    confidence_calibration=(1.39, 0.49, -0.81),
     relink_confidence=0.8,
 )
 """``temporal`` parameters for a real localizer's tracks, which hop between people every
@@ -126,12 +127,16 @@ the average (m₀ = −2; session 13, seeds 500–503, cascade, temporal after 1
 it left the device unassigned at 12 % of the pairs at 2 people, against 0.7 % for
 ``hungarian``; 2 / 4 / 6 / 12 people 51.8 / 30.9 / 21.3 / 16.7 % → 58.5 / 34.7 / 22.7 / 16.9 %;
 outsiders put on a person at 12 people 64.6 → 67.0 %).
-A device re-links a new track at 0.8 of this tempered confidence, not 0.99 (session 15): with
-T = 4 the confidence reached 0.99 at 0.04 % of the cascade's anchors, so ``rgbw-serve`` never
-re-linked a track. 0.8 was chosen among 0.6–0.99 on the tuning crowds 500–503 (cascade, 2 and
-12 people: it never fires there, the records are those of 0.99) and on sparse synthetic scenes
+An assigned answer's confidence is then Platt-scaled on the number of tracks J (session 15):
+σ(1.39 + 0.49 logit P + (−0.81) ln J), fitted on the assigned pairs after 10 s of seeds
+500–503 at 2, 6 and 12 people; T alone left it far below the accuracy in small crowds (held
+out, 2 people: 0.46 where 74 % were right; after: 0.61, ECE 0.29 → 0.13).
+A device re-links a new track at 0.8 of that confidence, not 0.99 (session 15): with T = 4 the
+confidence reached 0.99 at 0.04 % of the cascade's anchors, so ``rgbw-serve`` never re-linked
+a track. 0.8 was chosen among 0.6–0.99 on the tuning crowds 500–503 (cascade, 2 and 12 people:
+it never fires there, the records are those of 0.99) and on sparse synthetic scenes
 (tests/test_track_identity_localizer.py's, with the cascade's error profile at 2 people;
-seeds 17–46: public IDF1 0.523 → 0.654, the id kept through leaving and re-entering in 12 of
+seeds 17–46: public IDF1 0.523 → 0.647, the id kept through leaving and re-entering in 10 of
 30 scenes against 2); ``docs/tracking.md``."""
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from rgbw_service.errors import InputError
 from rgbw_service.track import checks
 
@@ -38,6 +40,9 @@ class TemporalParams:
     forget_ms : a device not heard for this long is forgotten (its row is reused), ms: its
         scores have decayed by e^(−forget_ms/τ) by then; bounds the state when phones change
         their addresses
+    confidence_calibration : (w₀, w₁, w₂) or None: an assigned answer reports
+        σ(w₀ + w₁ logit P(j | i) + w₂ ln J), J the number of tracks, instead of the tempered
+        posterior P(j | i) (Platt scaling; None: the posterior)
     relink_confidence : a device passes its person's public id to a new track
         (``track.output.DeviceRelinker``) only with at least this confidence; it goes with T,
         which scales the confidence
@@ -63,6 +68,7 @@ class TemporalParams:
     position_ms: int = 1500
     confidence_temperature: float = 1.0
     forget_ms: int = 600_000
+    confidence_calibration: tuple[float, float, float] | None = None
     relink_confidence: float = 0.99
 
     def __post_init__(self) -> None:
@@ -79,6 +85,17 @@ class TemporalParams:
             checks.non_negative(name, getattr(self, name), finite=False, unit=" (nats)")
         checks.finite("prior_slope", self.prior_slope)
         checks.finite("min_score", self.min_score, unit=" (nats)")
+        cal = self.confidence_calibration
+        if cal is not None and not (
+            isinstance(cal, tuple)
+            and len(cal) == 3
+            and all(checks.is_real(w) for w in cal)
+            and all(np.isfinite(w) for w in cal)
+        ):
+            raise InputError(
+                f"confidence_calibration: expected None or three finite numbers (w0, w1, w2), "
+                f"got {cal!r}"
+            )
         if not (checks.is_real(self.relink_confidence) and 0 < self.relink_confidence <= 1):
             raise InputError(
                 f"relink_confidence: expected a value in (0, 1], got {self.relink_confidence}"

@@ -39,7 +39,10 @@ Where the device is now (``position_weight`` β > 0)
 
 Assignment (on M; M = S when β = 0)
     P(j | i) ∝ (1 − π₀)/J · e^{M_ij / T} and P(∅ | i) ∝ π₀ (carrier not tracked), the reported
-    confidence; T calibrates it (1 for clean tracks, fitted for a localizer's). The joint answer
+    confidence; T calibrates it (1 for clean tracks, fitted for a localizer's). With
+    ``confidence_calibration`` (w₀, w₁, w₂) an assigned answer reports
+    σ(w₀ + w₁ logit P(j | i) + w₂ ln J) instead (Platt scaling on the number of tracks J too,
+    fitted for a localizer's answers, docs/tracking.md "Calibrated confidence"). The joint answer
     maximises Σ M_ij over assignments where a track takes at most two devices (the second pays
     c₂: one person may carry two phones) and a device may stay unassigned at a reward of m₀;
     ``linear_sum_assignment`` solves it exactly.
@@ -299,6 +302,16 @@ class TemporalIdentity(ChainArrays):
         logits = np.hstack([M + np.log((1 - p0) / J), np.full((M.shape[0], 1), np.log(p0))])
         return np.asarray(np.exp(logits - logsumexp(logits, axis=1, keepdims=True)))
 
+    def _calibrated(self, p: float, J: int) -> float:
+        """An assigned answer's confidence: P(j | i), or σ(w₀ + w₁ logit P + w₂ ln J) with
+        ``confidence_calibration``."""
+        cal = self.params.confidence_calibration
+        if cal is None:
+            return float(p)
+        q = min(max(float(p), 1e-9), 1.0 - 1e-9)
+        z = cal[0] + cal[1] * np.log(q / (1.0 - q)) + cal[2] * np.log(max(J, 1))
+        return float(1.0 / (1.0 + np.exp(-z)))
+
     def posterior(self, device: str, tracks: Sequence[TrackState]) -> dict[int | None, float]:
         """P(j | device) over the tracks' ids and None ("not tracked")."""
         track_positions(tracks)
@@ -333,7 +346,7 @@ class TemporalIdentity(ChainArrays):
             dev = devices[int(i)]
             if c < 2 * J:
                 j = int(c) % J
-                out[dev] = DeviceAssignment(tracks[j].track, float(post[i, j]))
+                out[dev] = DeviceAssignment(tracks[j].track, self._calibrated(post[i, j], J))
             else:
                 out[dev] = DeviceAssignment(None, float(post[i, J]))
         return out
