@@ -16,6 +16,10 @@ def test_overrides_change_only_the_named_fields() -> None:
     assert p.memory_s == 5.0 and p.active_ms == 2000 and isinstance(p.active_ms, int)
     assert p.position_weight == LOCALIZER_IDENTITY.position_weight
     assert with_overrides(CLEAN_IDENTITY, []) == CLEAN_IDENTITY
+    cal = with_overrides(LOCALIZER_IDENTITY, ["confidence_calibration=none"])
+    assert cal.confidence_calibration is None
+    cal = with_overrides(CLEAN_IDENTITY, ["confidence_calibration=1,0.5,-1"])
+    assert cal.confidence_calibration == (1.0, 0.5, -1.0)
 
 
 @pytest.mark.parametrize(
@@ -26,6 +30,9 @@ def test_overrides_change_only_the_named_fields() -> None:
         ("memory_s=five", "expected a number, got 'five'"),
         ("active_ms=1.5", "expected an integer, got '1.5'"),
         ("memory_s=-1", "memory_s: expected a positive value"),
+        ("confidence_calibration=1,2", "expected none or three numbers w0,w1,w2, got '1,2'"),
+        ("confidence_calibration=a,b,c", "expected none or three numbers"),
+        ("confidence_calibration=1,nan,0", "confidence_calibration: expected None or three"),
     ],
 )
 def test_bad_overrides_name_the_field(item: str, message: str) -> None:
@@ -53,7 +60,11 @@ def test_same_track_runs_end_at_a_change_a_gap_and_the_end() -> None:
 
 
 def test_confidence_calibration_bins_and_counts() -> None:
-    from rgbw_service.evaluation.identity import AnchorAssignment, confidence_calibration
+    from rgbw_service.evaluation.identity import (
+        AnchorAssignment,
+        assigned_accuracy,
+        confidence_calibration,
+    )
 
     carrier = {"a": 1, "b": 2}
     anchors = [
@@ -66,6 +77,12 @@ def test_confidence_calibration_bins_and_counts() -> None:
     # bin 0.9: half right, |0.5 − 0.9|; bin 0.1: half right, |0.5 − 0.15|
     assert ece == pytest.approx(0.5 * 0.4 + 0.5 * 0.35)
     assert confidence_calibration([], carrier)[2] == 0
+    # the published answers only: b's unassigned answer (P(∅) 0.15, counted wrong) left out
+    mean, ece, n = confidence_calibration(anchors, carrier, assigned_only=True)
+    assert n == 3 and mean == pytest.approx((0.9 + 0.9 + 0.15) / 3)
+    # bin 0.9: a right, b wrong, |0.5 − 0.9|; bin 0.1: a right, |1 − 0.15|
+    assert ece == pytest.approx(2 / 3 * 0.4 + 1 / 3 * 0.85)
+    assert assigned_accuracy(anchors, carrier) == (pytest.approx(3 / 4), 4)  # a, a, b→1, a
 
 
 def test_temperature_scales_the_confidence_but_not_the_answer() -> None:

@@ -21,6 +21,10 @@ def _summary(anchors: int, acc: float, after: int, acc10: float) -> dict[str, An
         "calibration_error_after_10s": 0.0 if after else math.nan,
         "uncarried_anchors": 0,
         "uncarried_on_person": math.nan,
+        "assigned_after_10s": after // 2,
+        "accuracy_assigned_after_10s": acc10 if after // 2 else math.nan,
+        "mean_confidence_assigned_after_10s": acc10 if after // 2 else math.nan,
+        "calibration_error_assigned_after_10s": 0.1 if after // 2 else math.nan,
     }
 
 
@@ -56,3 +60,15 @@ def test_uncarried_share_is_pooled_over_the_uncarried_anchors() -> None:
         s = _summary(50, 0.5, 40, 0.5) | {"uncarried_anchors": n, "uncarried_on_person": share}
         add_summary(agg, "hungarian", s)
     assert method_row(agg, "hungarian")["hungarian_uncarried_on_person"] == pytest.approx(0.4)
+
+
+def test_the_published_answers_calibration_is_pooled_over_the_assigned_pairs() -> None:
+    agg: dict[str, list[float]] = {}
+    add_summary(agg, "temporal", _summary(100, 0.5, 90, 0.6) | {"assigned_after_10s": 30})
+    add_summary(agg, "temporal", _summary(100, 0.3, 10, 1.0) | {"assigned_after_10s": 10})
+    add_summary(agg, "temporal", _summary(20, 0.3, 1, math.nan))  # no assigned pair: nothing
+    row = method_row(agg, "temporal")
+    assert row["temporal_mean_confidence_assigned_after_10s"] == pytest.approx(
+        (0.6 * 30 + 1.0 * 10) / 40
+    )
+    assert row["temporal_calibration_error_assigned_after_10s"] == pytest.approx(0.1)

@@ -112,6 +112,24 @@ def scored_pairs(
             yield a, dev
 
 
+def assigned_accuracy(
+    anchors: Iterable[AnchorAssignment],
+    carrier: Mapping[str, int],
+    *,
+    first_heard: Mapping[str, int] | None = None,
+    after_ms: int = 0,
+) -> tuple[float, int]:
+    """Share of right answers among the scored pairs where the device was put on a person (the
+    answers an identity payload publishes), and their number (nan, 0 without any)."""
+    right = total = 0
+    for a, dev in scored_pairs(anchors, carrier, first_heard=first_heard, after_ms=after_ms):
+        answer = a.assigned.get(dev)
+        if answer is not None:
+            total += 1
+            right += int(answer == carrier[dev])
+    return (right / total if total else float("nan")), total
+
+
 def confidence_calibration(
     anchors: Iterable[AnchorAssignment],
     carrier: Mapping[str, int],
@@ -119,16 +137,21 @@ def confidence_calibration(
     first_heard: Mapping[str, int] | None = None,
     after_ms: int = 0,
     bins: int = 10,
+    assigned_only: bool = False,
 ) -> tuple[float, float, int]:
     """How well the reported confidences match how often the answers are right.
 
     Over the scored (device, anchor) pairs that have a confidence: the mean confidence, the
     expected calibration error ECE = Σ_b (n_b / n) |accuracy_b − mean confidence_b| over
     ``bins`` equal bins of [0, 1], and the number of pairs (nan, nan, 0 without any).
+    ``assigned_only``: only the pairs where the device was put on a person, the answers an
+    identity payload publishes (an unassigned device's confidence is P(∅), and counts as wrong).
     """
     conf: list[float] = []
     right: list[bool] = []
     for a, dev in scored_pairs(anchors, carrier, first_heard=first_heard, after_ms=after_ms):
+        if assigned_only and a.assigned.get(dev) is None:
+            continue
         if dev in a.confidence:
             conf.append(a.confidence[dev])
             right.append(a.assigned.get(dev) == carrier[dev])

@@ -22,14 +22,31 @@ W_ONLY = "w_only"
 
 _ALL = ("accuracy", "carrier_tracked")
 _AFTER = ("accuracy_after_10s", "mean_confidence_after_10s", "calibration_error_after_10s")
-_ROW = ("accuracy", "accuracy_after_10s", "carrier_tracked", *_AFTER[1:], "uncarried_on_person")
+_ASSIGNED = (
+    "accuracy_assigned_after_10s",
+    "mean_confidence_assigned_after_10s",
+    "calibration_error_assigned_after_10s",
+)
+"""Over the assigned pairs after 10 s (``assigned_after_10s``): the published answers."""
+_ROW = (
+    "accuracy",
+    "accuracy_after_10s",
+    "carrier_tracked",
+    *_AFTER[1:],
+    "uncarried_on_person",
+    *_ASSIGNED,
+)
 """The row's shares in table3's order (the JSON keys as they were)."""
 
 
 def add_summary(agg: dict[str, list[float]], method: str, summary: dict[str, Any]) -> None:
     """Add one seed's ``identity_summary`` of ``method`` to the pooled sums ``agg``:
     key → [Σ share × pairs, Σ pairs] (a share without pairs, NaN, adds nothing)."""
-    for keys, weight in ((_ALL, summary["anchors"]), (_AFTER, summary["anchors_after_10s"])):
+    for keys, weight in (
+        (_ALL, summary["anchors"]),
+        (_AFTER, summary["anchors_after_10s"]),
+        (_ASSIGNED, summary["assigned_after_10s"]),
+    ):
         for k in keys:
             if weight and math.isfinite(summary[k]):
                 acc = agg.setdefault(f"{method}.{k}", [0.0, 0.0])

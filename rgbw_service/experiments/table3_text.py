@@ -32,7 +32,8 @@ def print_table3(out: dict[str, Any]) -> None:
             print(f"  {r['people']} people: {share}")
     extra = " | perfect association≥10s (diagnostic)" if out["perfect_association"] else ""
     print("people | paper greedy | paper model | greedy | hungarian | temporal | temporal≥10s "
-          "| tracked | MOTA  | IDF1  | same track s | conf (ECE) | spacing m | speed m/s"
+          "| tracked | MOTA  | IDF1  | same track s | conf (ECE) | assigned: conf (ECE) "
+          "| spacing m | speed m/s"
           + extra)  # fmt: skip
     for r in out["rows"]:
         pg, pm = PAPER_TABLE3.get(r["people"], (math.nan, math.nan))
@@ -44,6 +45,8 @@ def print_table3(out: dict[str, Any]) -> None:
             f"| {r['idf1']:.3f} | {r['same_track_s']:4.1f} ({r['same_track_weighted_s']:.1f}) "
             f"| {r['temporal_mean_confidence_after_10s']:.2f} "
             f"({r['temporal_calibration_error_after_10s']:.2f}) "
+            f"| {r['temporal_mean_confidence_assigned_after_10s']:.2f} "
+            f"({r['temporal_calibration_error_assigned_after_10s']:.2f}) "
             f"| {r['crowd']['spacing_median']:.2f} ({r['crowd']['spacing_p10']:.2f}–"
             f"{r['crowd']['spacing_p90']:.2f}) | {r['crowd']['moving_speed_median']:.2f}"
             + (

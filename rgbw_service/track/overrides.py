@@ -35,6 +35,9 @@ def with_overrides(params: TemporalParams, items: Sequence[str]) -> TemporalPara
     changes: dict[str, Any] = {}
     for item in items:
         name, text = split_override("--param", item, fields, changes)
+        if "tuple" in str(fields[name].type):  # confidence_calibration: none or w0,w1,w2
+            changes[name] = _triple(name, text)
+            continue
         kind = int if fields[name].type in ("int", int) else float  # the declared type
         try:
             changes[name] = kind(text)
@@ -47,3 +50,16 @@ def with_overrides(params: TemporalParams, items: Sequence[str]) -> TemporalPara
         return dataclasses.replace(params, **changes)
     except InputError as e:  # TemporalParams names the field
         raise InputError(f"--param {e}") from None
+
+
+def _triple(name: str, text: str) -> tuple[float, float, float] | None:
+    """``none`` or ``w0,w1,w2`` as the value of a tuple parameter."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise InputError(f"--param {name}: expected none or three numbers w0,w1,w2, got {text!r}")
+    return (values[0], values[1], values[2])

@@ -14,6 +14,7 @@ import numpy as np
 
 from rgbw_service.evaluation.identity import (
     AnchorAssignment,
+    assigned_accuracy,
     assignment_accuracy,
     confidence_calibration,
     share_within,
@@ -55,6 +56,12 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
     conf10, ece10, _ = confidence_calibration(
         anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
     )
+    acc_a, _ = assigned_accuracy(
+        anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
+    )
+    conf_a, ece_a, pairs_a = confidence_calibration(
+        anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS, assigned_only=True
+    )
     phantom, uncarried = uncarried_on_person(anchors, run.carrier)
     near10, _ = share_within(anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS)
     w_near10, _ = share_within(
@@ -72,6 +79,10 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
         **tracked_summary(run, method),
         "mean_confidence_after_10s": conf10,
         "calibration_error_after_10s": ece10,
+        "assigned_after_10s": pairs_a,
+        "accuracy_assigned_after_10s": acc_a,
+        "mean_confidence_assigned_after_10s": conf_a,
+        "calibration_error_assigned_after_10s": ece_a,
         "uncarried_anchors": uncarried,
         "uncarried_on_person": phantom,
     }
