@@ -99,6 +99,26 @@ def test_not_measured_with_no_folds_or_too_few_samples(caplog: pytest.LogCapture
         measure_position_radius(site, walk, PARAMS, folds=1)
 
 
+def test_a_fold_that_cannot_be_fitted_leaves_no_radius_and_the_fit_whole(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    site, walk = _walk()
+    real = RadioModel.fit
+    calls = []
+
+    def fit(self: RadioModel, site: Site, samples: Any) -> RadioModel:
+        calls.append(len(samples))
+        if len(calls) == 3:  # the second fold's model
+            raise InputError("antenna A1: correction: expected readings, got none")
+        return real(self, site, samples)
+
+    monkeypatch.setattr(RadioModel, "fit", fit)
+    with caplog.at_level(logging.INFO):
+        m = fit_model(site, walk, PARAMS)  # call 1: the model itself; 2, 3, ...: the folds
+    assert m.antenna_ids == site.antenna_ids and m.position_radius_ is None
+    assert "fold 2 of 4: antenna A1" in caplog.text
+
+
 @pytest.mark.parametrize("folds", [1, -1, 2.5, True])
 def test_params_refuse_a_bad_number_of_folds(folds: Any) -> None:
     with pytest.raises(InputError, match=r"ModelParams\.radius_folds: expected 0 \(not measured\)"):

@@ -140,7 +140,11 @@ def run(args: argparse.Namespace) -> int:
             f"positions not fitted on ({pr.folds} folds; median error {pr.median_m:.2f} m)"
         )
     else:
-        why = "--radius-folds 0" if not args.radius_folds else "too few samples for the folds"
+        why = (
+            "--radius-folds 0"
+            if not args.radius_folds
+            else "too few samples for the folds, or a fold could not be fitted: -v says which"
+        )
         print(
             f"  W-only position radius: not measured ({why}); the model says {DEFAULT_RADIUS_M:g} m"
         )

@@ -154,7 +154,11 @@ def measure_position_radius(
                 MIN_SAMPLES,
             )
             return None
-        model = RadioModel(params=fit_params).fit(site, subset(samples, train))
+        try:
+            model = RadioModel(params=fit_params).fit(site, subset(samples, train))
+        except InputError as exc:  # a fold the full fit does not depend on: no radius, no error
+            log.info("W-only position radius not measured: fold %d of %d: %s", k + 1, folds, exc)
+            return None
         errors.append(w_only_errors(site, model, subset(samples, np.sort(block))))
     e = np.concatenate(errors)
     if e.size < MIN_ERRORS:
