@@ -58,7 +58,12 @@ def test_calibrate_prints_left_out_readings_on_stderr(
     assert main(argv) == 0
     captured = capsys.readouterr()
     assert "left out" not in captured.out and captured.out.startswith("fitted on 30 samples")
-    assert captured.err.splitlines() == LEFT_OUT
+    lines = captured.err.splitlines()
+    assert [x for x in lines if x.startswith("left out")] == LEFT_OUT
+    # the only other line: its 30 samples cover little of the area
+    assert [x for x in lines if not x.startswith("left out")] == [
+        next(x for x in lines if x.startswith("rgbw calibrate: warning: the walk covers only"))
+    ]
 
 
 # -- rgbw eval checks truth.csv against the frames before scoring any ---------------------------

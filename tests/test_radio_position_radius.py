@@ -226,3 +226,31 @@ def test_calibrate_prints_the_radius_and_refuses_one_fold(
         "rgbw calibrate: error: --radius-folds: expected 0 (not measured) or an integer ≥ 2, "
         "got 1\n"
     )
+
+
+def test_area_coverage_counts_the_1_m_cells_the_walk_visited() -> None:
+    from rgbw_service.radio.samples import LabelledSamples, area_coverage
+
+    site = default_site()  # 8 × 8 m: 64 cells of 1 m
+    xy = np.array([[0.1, 0.1], [0.9, 0.2], [7.99, 7.99], [3.5, 4.5], [8.5, 1.0], [-0.1, 2.0]])
+    n = len(xy)
+    s = LabelledSamples(
+        site.antenna_ids, np.arange(n, dtype=np.int64), ("d",) * n, np.zeros((n, 4)), xy
+    )
+    assert area_coverage(s, site.ground) == (3, 64)  # two points in one cell; two outside
+    assert area_coverage(s, site.ground, cell_m=4.0) == (3, 4)
+
+
+def test_calibrate_warns_about_a_walk_that_covers_little_of_the_area(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rgbw_service.cli.main import main
+    from rgbw_service.sim import SimConfig, simulate
+
+    walk = simulate(SimConfig(calibration=True, seconds=12.0, fps=5.0, seed=4), tmp_path / "w")
+    assert main(["calibrate", str(walk), "-o", str(tmp_path / "m"), "--no-grid"]) == 0
+    out, err = capsys.readouterr()
+    line = next(x for x in out.splitlines() if "walk coverage" in x)
+    covered = int(line.split()[2])
+    assert line == f"  walk coverage: {covered} of the area's 64 1 m cells ({covered / 64:.0%})"
+    assert covered < 32 and "rgbw calibrate: warning: the walk covers only" in err

@@ -20,8 +20,12 @@ from rgbw_service.errors import InputError
 from rgbw_service.radio.model import MIN_SAMPLES, fit_model
 from rgbw_service.radio.params import ModelParams
 from rgbw_service.radio.position_radius import DEFAULT_RADIUS_M
-from rgbw_service.radio.samples import labelled_samples
+from rgbw_service.radio.samples import area_coverage, labelled_samples
 from rgbw_service.recording.reader import Recording
+
+LOW_COVERAGE = 0.5
+"""A walk whose labelled positions fall in fewer than this share of the area's 1 m cells gets
+a warning."""
 
 
 def register(sub: Any) -> None:
@@ -132,6 +136,15 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"  {a}: a={model.a_[j]:.4g} b={model.b_[j]:.4g} "
             f"noise share={model.info_['noise_share'][j]:.2f}"
+        )
+    covered, cells = area_coverage(samples, rec.site.ground)
+    print(f"  walk coverage: {covered} of the area's {cells} 1 m cells ({covered / cells:.0%})")
+    if covered < LOW_COVERAGE * cells:
+        print(
+            f"rgbw calibrate: warning: the walk covers only {covered / cells:.0%} of the area "
+            "(1 m cells): the model and its W-only position radius hold for the part it "
+            "covered; walk the whole area (docs/radio.md)",
+            file=sys.stderr,
         )
     pr = model.position_radius_
     if pr is not None:

@@ -21,7 +21,7 @@ import numpy as np
 
 from rgbw_service.errors import InputError
 from rgbw_service.recording.reader import Recording
-from rgbw_service.site.model import Site
+from rgbw_service.site.model import Ground, Site
 from rgbw_service.wire.codec import RssSample, split_rss_values
 
 log = logging.getLogger(__name__)
@@ -255,3 +255,23 @@ def device_sequences(
     for d, idx in by_dev.items():
         arr = np.asarray(idx, dtype=np.int64)
         yield d, arr[np.argsort(samples.t[arr], kind="stable")]
+
+
+def area_coverage(
+    samples: LabelledSamples, ground: Ground, *, cell_m: float = 1.0
+) -> tuple[int, int]:
+    """How much of the ground area the labelled positions cover: (cells of side ``cell_m``
+    holding at least one sample's position, cells in the area). A walk that covers little of
+    the area gives a model, and a W-only position radius, for that part only."""
+    nx = max(int(np.ceil((ground.x_max - ground.x_min) / cell_m - 1e-9)), 1)
+    ny = max(int(np.ceil((ground.y_max - ground.y_min) / cell_m - 1e-9)), 1)
+    xy = samples.xy.reshape(-1, 2)
+    inside = (
+        (xy[:, 0] >= ground.x_min)
+        & (xy[:, 0] < ground.x_max)
+        & (xy[:, 1] >= ground.y_min)
+        & (xy[:, 1] < ground.y_max)
+    )
+    ix = np.minimum(((xy[inside, 0] - ground.x_min) // cell_m).astype(int), nx - 1)
+    iy = np.minimum(((xy[inside, 1] - ground.y_min) // cell_m).astype(int), ny - 1)
+    return len(set(zip(ix.tolist(), iy.tolist(), strict=True))), nx * ny
