@@ -97,3 +97,25 @@ def test_collector_stays_bounded_between_refits() -> None:
     assert len(sc._kept) == 10 and len(sc.collector) <= 20
     assert sc.collector.counters["reading: unknown antenna"] == 100  # counts carried over
     assert not sc.maybe_refit()  # one cell: not ready
+
+
+def test_the_refit_log_says_the_new_model_s_w_only_radius(caplog: Any) -> None:
+    from types import SimpleNamespace
+
+    from rgbw_service.radio.position_radius import PositionRadius
+
+    pr = PositionRadius(m=2.75, quantile=0.95, samples=400, folds=5, median_m=1.1)
+    for model, said in ((SimpleNamespace(position_radius_=pr), "2.75 m"), ("m", "not measured")):
+        sc = SelfCalibration(
+            default_site(),
+            lambda m: None,
+            min_samples=1,
+            min_cells=1,
+            fit=lambda s, x, model=model: model,
+        )
+        sc.observe(_frame(1000, ["d1"]), [PersonOut(1.0, 1.0)])
+        caplog.clear()
+        assert sc.maybe_refit()
+        sc.join(5)
+        assert "refitted the radio model on 1 samples (1 cells)" in caplog.text
+        assert f"W-only position radius {said}" in caplog.text

@@ -153,11 +153,14 @@ class SelfCalibration:
             log.warning("self-calibration refit on %d samples failed: %s", len(samples), exc)
             return
         self.counters["refits"] += 1
+        pr = getattr(model, "position_radius_", None)
         log.warning(
-            "self-calibration: refitted the radio model on %d samples (%d cells) in %.1f s",
+            "self-calibration: refitted the radio model on %d samples (%d cells) in %.1f s; "
+            "W-only position radius %s",
             len(samples),
             len(self._cells),
             time.monotonic() - t0,
+            "not measured" if pr is None else f"{pr.m:.2f} m",
         )
 
     def join(self, timeout: float | None = None) -> None:
