@@ -63,7 +63,9 @@ def _model(workdir: Path, seed: int, seconds: float, preset: str) -> RadioModel:
     rec = Recording(cal_dir)
     path = workdir / f"model-{preset}-{seed}-radius.rgbw"
     if path.is_file():
-        return load_model(path, rec.site)
+        cached = load_model(path, rec.site)
+        if cached.position_radius_ is not None:
+            return cached
     model = fit_model(rec.site, labelled_samples(rec))
     if model.position_radius_ is None:
         raise InputError(
