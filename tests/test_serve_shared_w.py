@@ -22,6 +22,7 @@ from rgbw_service.serve.engine import (
     model_swapper,
 )
 from rgbw_service.stream.frames import FrameBundle
+from rgbw_service.track.evaluate import identity_for
 
 DATA = Path(__file__).parent / "data" / "golden_scene"
 
@@ -43,7 +44,10 @@ def test_cascade_engine_shares_one_w_and_publishes_the_same(method: str) -> None
     engine.w.w = counting
     # the former wiring: the localizer with its own pipeline, the identity pipeline another
     separate = TrackingEngine(
-        site, build(method, site, model), SharedW(WPipeline(site, load_model(model, site)))
+        site,
+        build(method, site, model),
+        SharedW(WPipeline(site, load_model(model, site))),
+        params=identity_for(method),  # as build_engine gives it (rgbw-complete's own map)
     )
     frames = _frames(60)
     for fb in frames:

@@ -148,3 +148,18 @@ def test_platt_calibration_maps_an_assigned_answer_s_posterior_and_track_count()
     for bad in ((1.0, 2.0), (1.0, float("nan"), 0.0), ("1", 0.0, 0.0), [1.0, 1.0, 0.0]):
         with pytest.raises(InputError, match="confidence_calibration: expected None or three"):
             TemporalParams(confidence_calibration=bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("method", ["ring-only", "rgbw-complete"])
+def test_rgbw_serve_s_engine_takes_the_localizer_s_identity_parameters(method: str) -> None:
+    from pathlib import Path
+
+    from rgbw_service.recording.reader import Recording
+    from rgbw_service.serve.engine import TrackingEngine, build_engine
+    from rgbw_service.track.evaluate import identity_for
+
+    golden = Path(__file__).parent / "data" / "golden_scene"
+    site = Recording(golden / "recording").site
+    engine = build_engine(site, method=method, model=golden / "model.json")
+    assert isinstance(engine, TrackingEngine)
+    assert engine.params == identity_for(method) == engine.pipeline.temporal.params

@@ -29,6 +29,7 @@ from rgbw_service.track.pipeline import (
     CLEAN_TRACKING,
     LOCALIZER_IDENTITY,
     LOCALIZER_TRACKING,
+    RGBW_COMPLETE_IDENTITY,
     TrackerConfig,
 )
 from rgbw_service.track.tracker import TrackState
@@ -40,7 +41,7 @@ from rgbw_service.track.tracker import TrackState
         ("noisy-truth", CLEAN_TRACKING, CLEAN_IDENTITY),
         ("noisy-truth:0.3:0.2", CLEAN_TRACKING, CLEAN_IDENTITY),
         ("cascade", LOCALIZER_TRACKING, LOCALIZER_IDENTITY),
-        ("rgbw-complete", LOCALIZER_TRACKING, LOCALIZER_IDENTITY),
+        ("rgbw-complete", LOCALIZER_TRACKING, RGBW_COMPLETE_IDENTITY),
     ],
 )
 def test_parameters_follow_the_detector(
@@ -49,6 +50,16 @@ def test_parameters_follow_the_detector(
     assert tracking_for(detector) == tracking
     assert identity_for(detector) == identity
     assert LOCALIZER_IDENTITY.position_weight > 0 and CLEAN_IDENTITY.position_weight == 0
+    # rgbw-complete differs from the cascade's parameters only in its confidence map
+    assert (
+        dataclasses.replace(
+            LOCALIZER_IDENTITY, confidence_calibration=RGBW_COMPLETE_IDENTITY.confidence_calibration
+        )
+        == RGBW_COMPLETE_IDENTITY
+    )
+    assert (
+        RGBW_COMPLETE_IDENTITY.confidence_calibration != LOCALIZER_IDENTITY.confidence_calibration
+    )
 
 
 CROWD_NOISE = (0.3, 0.25, 1.0)

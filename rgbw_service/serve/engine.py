@@ -25,6 +25,7 @@ from rgbw_service.wire.codec import PersonOut, RadioOut
 
 if TYPE_CHECKING:
     from rgbw_service.radio.pipeline import WPipeline
+    from rgbw_service.track.identity.params import TemporalParams
     from rgbw_service.track.pipeline import TrackerConfig
 
 log = logging.getLogger(__name__)
@@ -101,6 +102,8 @@ class TrackingEngine:
         ``"greedy"``
     tracking : the tracker's parameters (default ``LOCALIZER_TRACKING``, those for a real
         localizer's detections; ``rgbw-serve --isolated-first`` changes one)
+    params : the ``temporal`` parameters (default ``LOCALIZER_IDENTITY``; ``build_engine``
+        passes ``identity_for(method)``, which gives rgbw-complete its own confidence map)
     """
 
     def __init__(
@@ -111,6 +114,7 @@ class TrackingEngine:
         *,
         method: str = "temporal",
         tracking: TrackerConfig | None = None,
+        params: TemporalParams | None = None,
     ) -> None:
         from rgbw_service.track.pipeline import (
             LOCALIZER_IDENTITY,
@@ -122,6 +126,7 @@ class TrackingEngine:
         self.w = w
         self.method = method
         self.tracking = LOCALIZER_TRACKING if tracking is None else tracking
+        self.params = LOCALIZER_IDENTITY if params is None else params
 
         def pipeline() -> IdentityPipeline:
             # live detections come from a real localizer: its tracker and identity parameters
@@ -131,7 +136,7 @@ class TrackingEngine:
                 w,
                 methods=(method,),  # type: ignore[arg-type]
                 tracker=self.tracking.build(),
-                params=LOCALIZER_IDENTITY,
+                params=self.params,
             )
 
         self._new_pipeline = pipeline
@@ -276,6 +281,7 @@ def build_engine(
     from rgbw_service.methods import registry
     from rgbw_service.radio.model import load_model
     from rgbw_service.radio.pipeline import WPipeline
+    from rgbw_service.track.detectors import identity_for
 
     localizer = registry.build(method, site, model)
     if identity is None or model is None:
@@ -283,7 +289,12 @@ def build_engine(
     own = _own_full_w(localizer)  # a sparse localizer's own pipeline: no second one to build
     shared = SharedW(own if own is not None else WPipeline(site, load_model(model, site)))
     return TrackingEngine(
-        site, _sharing_w(localizer, shared), shared, method=identity, tracking=tracking
+        site,
+        _sharing_w(localizer, shared),
+        shared,
+        method=identity,
+        tracking=tracking,
+        params=identity_for(method),
     )
 
 

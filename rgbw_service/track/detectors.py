@@ -21,6 +21,7 @@ from rgbw_service.track.pipeline import (
     CLEAN_TRACKING,
     LOCALIZER_IDENTITY,
     LOCALIZER_TRACKING,
+    RGBW_COMPLETE_IDENTITY,
     TrackerConfig,
 )
 
@@ -98,5 +99,8 @@ def tracking_for(detector: str) -> TrackerConfig:
 
 
 def identity_for(detector: str) -> TemporalParams:
-    """The ``temporal`` parameters for a detector's error profile."""
-    return CLEAN_IDENTITY if is_noisy_truth(detector) else LOCALIZER_IDENTITY
+    """The ``temporal`` parameters for a detector's error profile (rgbw-complete has its own
+    confidence map, ``RGBW_COMPLETE_IDENTITY``)."""
+    if is_noisy_truth(detector):
+        return CLEAN_IDENTITY
+    return RGBW_COMPLETE_IDENTITY if detector == "rgbw-complete" else LOCALIZER_IDENTITY

@@ -10,6 +10,7 @@ Anchor points
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
@@ -138,6 +139,16 @@ it never fires there, the records are those of 0.99) and on sparse synthetic sce
 (tests/test_track_identity_localizer.py's, with the cascade's error profile at 2 people;
 seeds 17–46: public IDF1 0.523 → 0.647, the id kept through leaving and re-entering in 10 of
 30 scenes against 2); ``docs/tracking.md``."""
+
+
+RGBW_COMPLETE_IDENTITY = dataclasses.replace(
+    LOCALIZER_IDENTITY, confidence_calibration=(2.07, 0.91, -0.60)
+)
+"""``LOCALIZER_IDENTITY`` with rgbw-complete's own Platt map, fitted the same way on its
+tuning pairs (seeds 500–503, 2, 6 and 12 people): it keeps more tracks per person than the
+cascade (J 16.9 against 13.4 at 12 people) and is right more often at 2 (84 % of the assigned
+answers against 72 %), so the cascade's map said 0.14 where 22 % were right (held-out seeds
+1000–1009, 12 people; with this map 0.20, ECE 0.083 → 0.039; at 2 people 0.145 → 0.113)."""
 
 
 RELINK_CONFIDENCE = CLEAN_IDENTITY.relink_confidence
