@@ -54,6 +54,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.special import expit, logit
 
 from rgbw_service.errors import InputError
 from rgbw_service.radio.rings import Ring
@@ -309,8 +310,7 @@ class TemporalIdentity(ChainArrays):
         if cal is None:
             return float(p)
         q = min(max(float(p), 1e-9), 1.0 - 1e-9)
-        z = cal[0] + cal[1] * np.log(q / (1.0 - q)) + cal[2] * np.log(max(J, 1))
-        return float(1.0 / (1.0 + np.exp(-z)))
+        return float(expit(cal[0] + cal[1] * logit(q) + cal[2] * np.log(max(J, 1))))
 
     def posterior(self, device: str, tracks: Sequence[TrackState]) -> dict[int | None, float]:
         """P(j | device) over the tracks' ids and None ("not tracked")."""
