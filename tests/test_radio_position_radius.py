@@ -21,7 +21,6 @@ from rgbw_service.radio.position_radius import (
     PositionRadius,
     measure_position_radius,
     radius_m,
-    subset,
     w_only_errors,
 )
 from rgbw_service.radio.synthetic import synthetic_walk
@@ -57,8 +56,11 @@ def test_the_radius_is_the_95th_percentile_of_the_folds_held_out_errors() -> Non
     errors = []
     for k, block in enumerate(blocks):
         train = np.sort(np.concatenate([b for j, b in enumerate(blocks) if j != k]))
-        m = fit_model(site, subset(walk, train), dataclasses.replace(PARAMS, radius_folds=0))
-        errors.append(w_only_errors(site, m, subset(walk, np.sort(block))))
+        index = np.arange(len(walk))
+        m = fit_model(
+            site, walk.subset(np.isin(index, train)), dataclasses.replace(PARAMS, radius_folds=0)
+        )
+        errors.append(w_only_errors(site, m, walk.subset(np.isin(index, block))))
     e = np.concatenate(errors)
     assert pr.samples == e.size > 0.8 * len(walk)  # nearly every sample gets a position
     assert pr.m == pytest.approx(float(np.quantile(e, 0.95)))
@@ -70,7 +72,7 @@ def test_only_the_newest_samples_take_part(monkeypatch: pytest.MonkeyPatch) -> N
     site, walk = _walk()
     monkeypatch.setattr("rgbw_service.radio.position_radius.MAX_SAMPLES", 200)
     pr = measure_position_radius(site, walk, PARAMS, folds=2)
-    newest = subset(walk, np.argsort(walk.t, kind="stable")[-200:])
+    newest = walk.subset(np.isin(np.arange(len(walk)), np.argsort(walk.t, kind="stable")[-200:]))
     assert pr is not None and pr == measure_position_radius(site, newest, PARAMS, folds=2)
     assert pr.samples <= 200
 
@@ -89,7 +91,7 @@ def test_not_measured_with_no_folds_or_too_few_samples(caplog: pytest.LogCapture
     assert (
         fit_model(site, walk, dataclasses.replace(PARAMS, radius_folds=0)).position_radius_ is None
     )
-    short = subset(walk, np.arange(60))  # enough to fit, not for 4 folds of held-out positions
+    short = walk.subset(np.arange(len(walk)) < 60)  # enough to fit, not for 4 folds
     with caplog.at_level(logging.INFO):
         m = fit_model(site, short, PARAMS)
     assert m.position_radius_ is None

@@ -62,7 +62,7 @@ def test_same_track_runs_end_at_a_change_a_gap_and_the_end() -> None:
 def test_confidence_calibration_bins_and_counts() -> None:
     from rgbw_service.evaluation.identity import (
         AnchorAssignment,
-        assigned_accuracy,
+        assignment_accuracy,
         confidence_calibration,
     )
 
@@ -82,7 +82,8 @@ def test_confidence_calibration_bins_and_counts() -> None:
     assert n == 3 and mean == pytest.approx((0.9 + 0.9 + 0.15) / 3)
     # bin 0.9: a right, b wrong, |0.5 − 0.9|; bin 0.1: a right, |1 − 0.15|
     assert ece == pytest.approx(2 / 3 * 0.4 + 1 / 3 * 0.85)
-    assert assigned_accuracy(anchors, carrier) == (pytest.approx(3 / 4), 4)  # a, a, b→1, a
+    # a, a, b→1, a
+    assert assignment_accuracy(anchors, carrier, assigned_only=True) == (pytest.approx(3 / 4), 4)
 
 
 def test_temperature_scales_the_confidence_but_not_the_answer() -> None:

@@ -38,6 +38,7 @@ def assignment_accuracy(
     *,
     first_heard: Mapping[str, int] | None = None,
     after_ms: int = 0,
+    assigned_only: bool = False,
 ) -> tuple[float, int]:
     """Share of correct (device, anchor) pairs and the number of pairs counted.
 
@@ -47,9 +48,13 @@ def assignment_accuracy(
     carrier : device → the person id that truly carries it
     first_heard : device → UNIX ms it was first heard; with ``after_ms`` only the pairs at
         least ``after_ms`` after that moment count (``accuracy_after_10s`` uses 10 000)
+    assigned_only : only the pairs where the device was put on a person (:func:`scored_pairs`)
     """
     good = total = 0
-    for a, dev in scored_pairs(anchors, carrier, first_heard=first_heard, after_ms=after_ms):
+    pairs = scored_pairs(
+        anchors, carrier, first_heard=first_heard, after_ms=after_ms, assigned_only=assigned_only
+    )
+    for a, dev in pairs:
         total += 1
         good += int(a.assigned.get(dev) == carrier[dev])
     return (good / total if total else float("nan")), total
@@ -100,34 +105,21 @@ def scored_pairs(
     *,
     first_heard: Mapping[str, int] | None = None,
     after_ms: int = 0,
+    assigned_only: bool = False,
 ) -> Iterator[tuple[AnchorAssignment, str]]:
     """The (anchor, device) pairs the metrics count: devices with a known carrier, heard at
-    least ``after_ms`` before the anchor (when ``first_heard`` is given)."""
+    least ``after_ms`` before the anchor (when ``first_heard`` is given). ``assigned_only``:
+    only those where the device was put on a person, the answers an identity payload
+    publishes."""
     for a in anchors:
         for dev in a.devices:
             if dev not in carrier:
                 continue
             if first_heard is not None and a.t - first_heard.get(dev, a.t) < after_ms:
                 continue
+            if assigned_only and a.assigned.get(dev) is None:
+                continue
             yield a, dev
-
-
-def assigned_accuracy(
-    anchors: Iterable[AnchorAssignment],
-    carrier: Mapping[str, int],
-    *,
-    first_heard: Mapping[str, int] | None = None,
-    after_ms: int = 0,
-) -> tuple[float, int]:
-    """Share of right answers among the scored pairs where the device was put on a person (the
-    answers an identity payload publishes), and their number (nan, 0 without any)."""
-    right = total = 0
-    for a, dev in scored_pairs(anchors, carrier, first_heard=first_heard, after_ms=after_ms):
-        answer = a.assigned.get(dev)
-        if answer is not None:
-            total += 1
-            right += int(answer == carrier[dev])
-    return (right / total if total else float("nan")), total
 
 
 def confidence_calibration(
@@ -149,9 +141,10 @@ def confidence_calibration(
     """
     conf: list[float] = []
     right: list[bool] = []
-    for a, dev in scored_pairs(anchors, carrier, first_heard=first_heard, after_ms=after_ms):
-        if assigned_only and a.assigned.get(dev) is None:
-            continue
+    pairs = scored_pairs(
+        anchors, carrier, first_heard=first_heard, after_ms=after_ms, assigned_only=assigned_only
+    )
+    for a, dev in pairs:
         if dev in a.confidence:
             conf.append(a.confidence[dev])
             right.append(a.assigned.get(dev) == carrier[dev])

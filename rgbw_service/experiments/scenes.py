@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from rgbw_service.errors import InputError
+from rgbw_service.recording.reader import Recording
 from rgbw_service.track.overrides import split_override
 
 TUNING_SEEDS = frozenset(range(1, 10)) | frozenset(range(500, 504))
@@ -54,6 +55,72 @@ def scene_name(
     tag = "".join(f"-{k}{v:g}" for k, v in sorted(crowd.items()))
     tag += f"-outsiders{outsiders}" if outsiders else ""
     return f"scene-{preset}-{n}-{seed}-{seconds:g}s{tag}"
+
+
+def crowd_block(preset: str, crowd: dict[str, float]) -> dict[str, Any] | None:
+    """The preset's whole crowd block with the ``--crowd`` overrides (None: no override)."""
+    from rgbw_service.sim import SimConfig
+
+    if not crowd:
+        return None
+    return {**SimConfig.model_validate({"preset": preset}).crowd.model_dump(), **crowd}
+
+
+def scene_config(
+    args: argparse.Namespace, people: int, seed: int, crowd: dict[str, Any] | None
+) -> dict[str, Any]:
+    """The simulator config of one scene (``crowd``: the whole crowd block, or None;
+    ``args.outsiders`` when the experiment has that flag)."""
+    scene: dict[str, Any] = {"preset": args.preset, "people": people, "seed": seed}
+    scene["seconds"] = args.seconds
+    if getattr(args, "outsiders", 0):
+        scene["outsiders"] = args.outsiders
+    if crowd is not None:
+        scene["crowd"] = crowd
+    return scene
+
+
+def check_per_seed(args: argparse.Namespace, crowd: dict[str, Any] | None) -> None:
+    """Every calibration walk and scene the run will simulate, checked before the first one
+    (InputError naming the flag that set a bad field)."""
+    from rgbw_service.experiments.args import check_sim
+
+    calib_flags = {"seed": "--calib-offset (+ --seeds)", "seconds": "--calib-seconds"}
+    scene_flags = {"people": "--people", "seed": "--seeds", "seconds": "--seconds"}
+    scene_flags["outsiders"] = "--outsiders"
+    for seed in args.seeds:
+        walk = calibration_config(args.preset, args.calib_offset + seed, args.calib_seconds)
+        check_sim(walk, calib_flags)
+        for n in args.people:
+            check_sim(scene_config(args, n, seed, crowd), scene_flags)
+
+
+def calibration_walk(workdir: Path, preset: str, seed: int, seconds: float) -> Recording:
+    """Calibration walk ``seed`` in ``workdir`` (``calib-PRESET-SEED``), simulated if missing."""
+    from rgbw_service.sim import SimConfig, simulate
+
+    directory = workdir / f"calib-{preset}-{seed}"
+    if not (directory / "stream.msgpack").is_file():
+        simulate(SimConfig.model_validate(calibration_config(preset, seed, seconds)), directory)
+    return Recording(directory)
+
+
+def simulated_scene(
+    workdir: Path,
+    args: argparse.Namespace,
+    people: int,
+    seed: int,
+    crowd: dict[str, float],
+) -> Recording:
+    """One scene in ``workdir`` (:func:`scene_name`), simulated if missing."""
+    from rgbw_service.sim import SimConfig, simulate
+
+    outsiders = getattr(args, "outsiders", 0)
+    directory = workdir / scene_name(args.preset, people, seed, args.seconds, crowd, outsiders)
+    if not directory.exists():
+        config = scene_config(args, people, seed, crowd_block(args.preset, crowd))
+        simulate(SimConfig.model_validate(config), directory)
+    return Recording(directory)
 
 
 def refuse_tuning_seeds(args: argparse.Namespace) -> None:

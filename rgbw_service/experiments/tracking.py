@@ -35,14 +35,16 @@ from pathlib import Path
 from typing import Any
 
 from rgbw_service.cli import plugins
-from rgbw_service.experiments.args import check_distinct, check_plot, check_sim, json_safe
+from rgbw_service.experiments.args import check_distinct, check_plot, json_safe
 from rgbw_service.experiments.scenes import TUNING_SEEDS as TUNING_SEEDS
 from rgbw_service.experiments.scenes import (
     add_per_seed_arguments,
-    calibration_config,
+    calibration_walk,
+    check_per_seed,
+    crowd_block,
     crowd_overrides,
     refuse_tuning_seeds,
-    scene_name,
+    simulated_scene,
 )
 from rgbw_service.experiments.table3_pool import (
     add_summary,
@@ -52,7 +54,7 @@ from rgbw_service.experiments.table3_pool import (
     within_row,
 )
 from rgbw_service.experiments.table3_text import print_table3
-from rgbw_service.recording.reader import Recording, TruthFrame
+from rgbw_service.recording.reader import TruthFrame
 from rgbw_service.track.evaluate import (
     CURVE_EDGES_S,
     NOISY_TRUTH,
@@ -74,39 +76,20 @@ PERFECT = "perfect_association"
 """The key of the perfect-association diagnostic in ``curve`` (a ceiling, not a method)."""
 
 
-def _scene(
-    args: argparse.Namespace, people: int, seed: int, crowd: dict[str, Any] | None
-) -> dict[str, Any]:
-    """The simulator config of one scene (``crowd``: the whole crowd block, or None)."""
-    scene: dict[str, Any] = {"preset": args.preset, "people": people, "seed": seed}
-    scene["seconds"] = args.seconds
-    if args.outsiders:
-        scene["outsiders"] = args.outsiders
-    if crowd is not None:
-        scene["crowd"] = crowd
-    return scene
-
-
 def _model(workdir: Path, seed: int, seconds: float, preset: str) -> Path:
     from rgbw_service.radio.model import fit_model
     from rgbw_service.radio.modelfile import save_model
     from rgbw_service.radio.samples import labelled_samples
-    from rgbw_service.sim import SimConfig, simulate
 
     path = workdir / f"model-{preset}-{seed}.json"
     if not path.exists():
-        rec_dir = simulate(
-            SimConfig.model_validate(calibration_config(preset, seed, seconds)),
-            workdir / f"calib-{preset}-{seed}",
-        )
-        rec = Recording(rec_dir)
+        rec = calibration_walk(workdir, preset, seed, seconds)
         save_model(fit_model(rec.site, labelled_samples(rec)), path)
     return path
 
 
 def run_table3(args: argparse.Namespace) -> dict[str, Any]:
     from rgbw_service.evaluation.crowd import crowd_stats
-    from rgbw_service.sim import SimConfig, simulate
 
     # every argument is checked before the first scene is simulated
     refuse_tuning_seeds(args)
@@ -121,20 +104,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             file=sys.stderr,
         )
     crowd = crowd_overrides(args.preset, args.crowd)
-    crowd_block = None
-    if crowd:  # the preset's crowd with the overrides
-        base = SimConfig.model_validate({"preset": args.preset}).crowd.model_dump()
-        crowd_block = {**base, **crowd}
-    calib_flags = {"seed": "--calib-offset (+ --seeds)", "seconds": "--calib-seconds"}
-    scene_flags = {"people": "--people", "seed": "--seeds", "seconds": "--seconds"}
-    scene_flags["outsiders"] = "--outsiders"
-    for seed in args.seeds:
-        check_sim(
-            calibration_config(args.preset, args.calib_offset + seed, args.calib_seconds),
-            calib_flags,
-        )
-        for n in args.people:
-            check_sim(_scene(args, n, seed, crowd_block), scene_flags)
+    check_per_seed(args, crowd_block(args.preset, crowd))
     check_plot(args.plot)
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="rgbw-table3-"))
     workdir.mkdir(parents=True, exist_ok=True)
@@ -149,14 +119,9 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
         scenes: list[list[TruthFrame]] = []
         for seed in args.seeds:
             model = _model(workdir, args.calib_offset + seed, args.calib_seconds, args.preset)
-            cfg = SimConfig.model_validate(_scene(args, n, seed, crowd_block))
-            rec_dir = workdir / scene_name(
-                args.preset, n, seed, args.seconds, crowd, args.outsiders
-            )
-            if not rec_dir.exists():
-                simulate(cfg, rec_dir)
+            recording = simulated_scene(workdir, args, n, seed, crowd)
             run = run_recording(
-                Recording(rec_dir),
+                recording,
                 model=model,
                 detector=args.detector,
                 params=params,
@@ -176,7 +141,7 @@ def run_table3(args: argparse.Namespace) -> dict[str, Any]:
             add_within(near, run)
             if args.perfect_association:
                 pa = perfect_association(
-                    Recording(rec_dir),
+                    recording,
                     model=model,
                     detector=args.detector,
                     seed=seed,

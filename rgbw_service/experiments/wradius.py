@@ -24,17 +24,18 @@ import numpy as np
 
 from rgbw_service.cli import plugins
 from rgbw_service.errors import InputError
-from rgbw_service.experiments.args import check_distinct, check_sim, json_safe
+from rgbw_service.experiments.args import check_distinct, json_safe
 from rgbw_service.experiments.scenes import (
     add_per_seed_arguments,
-    calibration_config,
+    calibration_walk,
+    check_per_seed,
+    crowd_block,
     crowd_overrides,
     refuse_tuning_seeds,
-    scene_name,
+    simulated_scene,
 )
 from rgbw_service.radio.model import RadioModel
 from rgbw_service.radio.position_radius import DEFAULT_RADIUS_M, RADIUS_QUANTILE
-from rgbw_service.recording.reader import Recording
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -55,12 +56,8 @@ def _model(workdir: Path, seed: int, seconds: float, preset: str) -> RadioModel:
     """The radio model of calibration walk ``seed``, with its measured radius (cached)."""
     from rgbw_service.radio.model import fit_model, load_model
     from rgbw_service.radio.samples import labelled_samples
-    from rgbw_service.sim import SimConfig, simulate
 
-    cal_dir = workdir / f"calib-{preset}-{seed}"
-    if not (cal_dir / "stream.msgpack").is_file():
-        simulate(SimConfig.model_validate(calibration_config(preset, seed, seconds)), cal_dir)
-    rec = Recording(cal_dir)
+    rec = calibration_walk(workdir, preset, seed, seconds)
     path = workdir / f"model-{preset}-{seed}-radius.rgbw"
     if path.is_file():
         cached = load_model(path, rec.site)
@@ -69,7 +66,7 @@ def _model(workdir: Path, seed: int, seconds: float, preset: str) -> RadioModel:
     model = fit_model(rec.site, labelled_samples(rec))
     if model.position_radius_ is None:
         raise InputError(
-            f"{cal_dir}: the walk is too short for the radius's folds (--calib-seconds "
+            f"{rec.directory}: the walk is too short for the radius's folds (--calib-seconds "
             f"{seconds:g}); give a longer one"
         )
     model.save(path)
@@ -83,7 +80,6 @@ def _share(ok: np.ndarray) -> float:
 
 def run_wradius(args: argparse.Namespace) -> dict[str, Any]:
     from rgbw_service.evaluation.w_position import w_position_errors
-    from rgbw_service.sim import SimConfig, simulate
 
     refuse_tuning_seeds(args)
     check_distinct("--people", args.people)
@@ -93,22 +89,7 @@ def run_wradius(args: argparse.Namespace) -> dict[str, Any]:
         if not np.isfinite(r) or r <= 0:
             raise InputError(f"--also: expected a positive radius, metres, got {r}")
     crowd = crowd_overrides(args.preset, args.crowd)
-    base = SimConfig.model_validate({"preset": args.preset}).crowd.model_dump()
-    calib_flags = {"seed": "--calib-offset (+ --seeds)", "seconds": "--calib-seconds"}
-    scene_flags = {"people": "--people", "seed": "--seeds", "seconds": "--seconds"}
-
-    def scene(n: int, seed: int) -> dict[str, Any]:
-        cfg: dict[str, Any] = {"preset": args.preset, "people": n, "seed": seed}
-        cfg["seconds"] = args.seconds
-        if crowd:
-            cfg["crowd"] = {**base, **crowd}
-        return cfg
-
-    for seed in args.seeds:  # every argument is checked before the first scene is simulated
-        cal = calibration_config(args.preset, args.calib_offset + seed, args.calib_seconds)
-        check_sim(cal, calib_flags)
-        for n in args.people:
-            check_sim(scene(n, seed), scene_flags)
+    check_per_seed(args, crowd_block(args.preset, crowd))
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="rgbw-wradius-"))
     workdir.mkdir(parents=True, exist_ok=True)
     models = {}
@@ -120,10 +101,7 @@ def run_wradius(args: argparse.Namespace) -> dict[str, Any]:
         errors, within, per_seed = [], [], []
         for seed in args.seeds:
             print(f"wradius: {n} people, seed {seed} ...", file=sys.stderr, flush=True)
-            rec_dir = workdir / scene_name(args.preset, n, seed, args.seconds, crowd)
-            if not rec_dir.exists():
-                simulate(SimConfig.model_validate(scene(n, seed)), rec_dir)
-            e = w_position_errors(Recording(rec_dir), models[seed])
+            e = w_position_errors(simulated_scene(workdir, args, n, seed, crowd), models[seed])
             pr = models[seed].position_radius_
             assert pr is not None  # _model refuses a model without one
             radius = pr.m

@@ -28,7 +28,6 @@ if TYPE_CHECKING:
     from rgbw_service.radio.params import ModelParams
     from rgbw_service.radio.samples import LabelledSamples
     from rgbw_service.site.model import Site
-    from rgbw_service.wire.codec import RssSample
 
 log = logging.getLogger(__name__)
 
@@ -66,19 +65,6 @@ class PositionRadius:
     median_m: float
 
 
-def subset(samples: LabelledSamples, idx: np.ndarray) -> LabelledSamples:
-    """The samples at indices ``idx`` (int ndarray of shape (k,)), in that order."""
-    from rgbw_service.radio.samples import LabelledSamples
-
-    return LabelledSamples(
-        samples.antennas,
-        samples.t[idx],
-        tuple(samples.device[int(i)] for i in idx),
-        samples.rss[idx],
-        samples.xy[idx],
-    )
-
-
 def w_only_errors(site: Site, model: RadioModel, samples: LabelledSamples) -> np.ndarray:
     """‖wᵢ − xᵢ‖₂ at each sample that gets a W-only position, metres: shape (k,), k ≤ n.
 
@@ -101,7 +87,7 @@ def w_only_errors(site: Site, model: RadioModel, samples: LabelledSamples) -> np
         while j < len(order) and int(samples.t[order[j]]) == t:
             j += 1
         group = order[i:j]
-        rss = tuple(_sample(samples, int(k)) for k in group)
+        rss = tuple(samples.wire_sample(int(k)) for k in group)
         fw = wp.process(FrameBundle(t, "", mask, rss))
         positions = {o.device: o.position for o in fw.devices}
         for k in group:
@@ -110,15 +96,6 @@ def w_only_errors(site: Site, model: RadioModel, samples: LabelledSamples) -> np
                 out.append(float(np.hypot(p[0] - samples.xy[k, 0], p[1] - samples.xy[k, 1])))
         i = j
     return np.asarray(out, dtype=float)
-
-
-def _sample(samples: LabelledSamples, k: int) -> RssSample:
-    """Sample ``k`` as the wire's ``RssSample`` (the antennas that heard it)."""
-    from rgbw_service.wire.codec import RssSample
-
-    rss = samples.rss[k]
-    heard = {a: float(v) for a, v in zip(samples.antennas, rss, strict=True) if np.isfinite(v)}
-    return RssSample(int(samples.t[k]), samples.device[k], heard)
 
 
 def measure_position_radius(
@@ -141,9 +118,10 @@ def measure_position_radius(
     fit_params = dataclasses.replace(params, radius_folds=0, svc_grid=False)
     order = np.argsort(samples.t, kind="stable")[-MAX_SAMPLES:]
     blocks = np.array_split(order, folds)
+    index = np.arange(len(samples))
     errors = []
     for k, block in enumerate(blocks):
-        train = np.sort(np.concatenate([b for j, b in enumerate(blocks) if j != k]))
+        train = np.concatenate([b for j, b in enumerate(blocks) if j != k])
         if train.size < MIN_SAMPLES or block.size == 0:
             log.info(
                 "W-only position radius not measured: %d samples in %d folds leave %d to fit "
@@ -155,11 +133,11 @@ def measure_position_radius(
             )
             return None
         try:
-            model = RadioModel(params=fit_params).fit(site, subset(samples, train))
+            model = RadioModel(params=fit_params).fit(site, samples.subset(np.isin(index, train)))
         except InputError as exc:  # a fold the full fit does not depend on: no radius, no error
             log.info("W-only position radius not measured: fold %d of %d: %s", k + 1, folds, exc)
             return None
-        errors.append(w_only_errors(site, model, subset(samples, np.sort(block))))
+        errors.append(w_only_errors(site, model, samples.subset(np.isin(index, block))))
     e = np.concatenate(errors)
     if e.size < MIN_ERRORS:
         log.info(

@@ -122,6 +122,12 @@ class LabelledSamples:
         axy = np.array([pos[a] for a in self.antennas], dtype=float).reshape(-1, 2)
         return np.asarray(np.linalg.norm(self.xy[:, None, :] - axy[None, :, :], axis=2))
 
+    def wire_sample(self, i: int) -> RssSample:
+        """Sample ``i`` as the wire's ``RssSample``: the antennas that heard it (NaN left out)."""
+        rss = self.rss[i]
+        heard = {a: float(v) for a, v in zip(self.antennas, rss, strict=True) if np.isfinite(v)}
+        return RssSample(int(self.t[i]), self.device[i], heard)
+
     def subset(self, mask: np.ndarray) -> LabelledSamples:
         """The samples where ``mask`` (bool, shape (n,)) is true."""
         idx = np.flatnonzero(mask)

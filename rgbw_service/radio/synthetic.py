@@ -76,13 +76,5 @@ def synthetic_walk(
 
 def to_rss_samples(samples: LabelledSamples) -> list[RssSample]:
     """The wire samples of labelled samples, in time order (NaN readings left out)."""
-    out = []
-    for i in np.argsort(samples.t, kind="stable"):
-        rss = {
-            a: float(samples.rss[i, j])
-            for j, a in enumerate(samples.antennas)
-            if np.isfinite(samples.rss[i, j])
-        }
-        if rss:
-            out.append(RssSample(int(samples.t[i]), samples.device[i], rss))
-    return out
+    wire = (samples.wire_sample(int(i)) for i in np.argsort(samples.t, kind="stable"))
+    return [s for s in wire if s.rss]

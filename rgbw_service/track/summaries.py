@@ -14,7 +14,6 @@ import numpy as np
 
 from rgbw_service.evaluation.identity import (
     AnchorAssignment,
-    assigned_accuracy,
     assignment_accuracy,
     confidence_calibration,
     share_within,
@@ -56,8 +55,8 @@ def identity_summary(run: IdentityRun, method: str) -> dict[str, Any]:
     conf10, ece10, _ = confidence_calibration(
         anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
     )
-    acc_a, _ = assigned_accuracy(
-        anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS
+    acc_a, _ = assignment_accuracy(
+        anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS, assigned_only=True
     )
     conf_a, ece_a, pairs_a = confidence_calibration(
         anchors, run.carrier, first_heard=run.first_heard, after_ms=AFTER_MS, assigned_only=True
